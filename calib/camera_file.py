@@ -1,0 +1,85 @@
+"""camera.yaml: the ROS camera_info keys (readable by camera_calibration_parsers) plus our provenance block.
+
+The ROS keys are written exactly as camera_calibration_parsers expects them (image_width, image_height, camera_name,
+camera_matrix, distortion_model, distortion_coefficients, rectification_matrix, projection_matrix; each matrix as
+rows/cols/data). Our own fields live under the single extra key `calibration`, which ROS ignores.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib.errors import InputError
+from calib.files import load_mapping, sha256_file
+
+CAMERA_FILE_FORMAT_VERSION = 1
+ROS_DISTORTION_COUNTS = {"plumb_bob": 5, "rational_polynomial": 8}
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """A calibrated pinhole camera: K (3x3, px), Brown-Conrady coefficients, image size (px), and its evidence."""
+
+    camera_matrix: np.ndarray
+    dist_coeffs: np.ndarray
+    image_size_px: tuple[int, int]
+    distortion_model: str
+    rms_px: float | None = None
+    source_sha256: str | None = None
+    source_path: str | None = None
+
+
+def ros_matrix(values, rows: int, cols: int) -> dict:
+    """A matrix in ROS camera_info YAML form."""
+    return {"rows": rows, "cols": cols, "data": [float(v) for v in np.asarray(values, dtype=np.float64).ravel()]}
+
+
+def camera_info_mapping(camera_matrix, dist_coeffs, image_size_px, distortion_model, camera_name="camera") -> dict:
+    """The ROS camera_info keys for a monocular camera (identity rectification, P = [K | 0])."""
+    K = np.asarray(camera_matrix, dtype=np.float64)
+    return {
+        "image_width": int(image_size_px[0]),
+        "image_height": int(image_size_px[1]),
+        "camera_name": camera_name,
+        "camera_matrix": ros_matrix(K, 3, 3),
+        "distortion_model": distortion_model,
+        "distortion_coefficients": ros_matrix(dist_coeffs, 1, len(np.ravel(dist_coeffs))),
+        "rectification_matrix": ros_matrix(np.eye(3), 3, 3),
+        "projection_matrix": ros_matrix(np.hstack([K, np.zeros((3, 1))]), 3, 4),
+    }
+
+
+def _matrix(data, key, rows, cols, path) -> np.ndarray:
+    entry = data.get(key)
+    if not isinstance(entry, dict) or entry.get("rows") != rows or entry.get("cols") != cols:
+        raise InputError(f"{key} must be a {rows}x{cols} matrix with rows/cols/data", path)
+    values = entry.get("data")
+    try:
+        array = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{key}.data holds non-numbers", path) from None
+    if array.shape != (rows * cols,) or not np.all(np.isfinite(array)):
+        raise InputError(f"{key}.data must hold {rows * cols} finite numbers", path)
+    return array.reshape(rows, cols)
+
+
+def read_camera_file(path) -> CameraModel:
+    """Read and check a camera.yaml (ours or any ROS camera_info YAML with plumb_bob or rational_polynomial)."""
+    data = load_mapping(path, "camera file")
+    width, height = data.get("image_width"), data.get("image_height")
+    if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in (width, height)):
+        raise InputError("image_width and image_height must be positive integers", path)
+    K = _matrix(data, "camera_matrix", 3, 3, path)
+    if K[0, 0] <= 0 or K[1, 1] <= 0 or not np.allclose(K[2], [0, 0, 1]) or K[1, 0] != 0 or K[2, 0] != 0:
+        raise InputError("camera_matrix is not a valid pinhole matrix (fx, fy > 0, last row 0 0 1)", path)
+    model = data.get("distortion_model")
+    if model not in ROS_DISTORTION_COUNTS:
+        raise InputError(f"distortion_model {model!r} is not supported ({', '.join(ROS_DISTORTION_COUNTS)})", path)
+    dist = _matrix(data, "distortion_coefficients", 1, ROS_DISTORTION_COUNTS[model], path).ravel()
+    extra = data.get("calibration") if isinstance(data.get("calibration"), dict) else {}
+    rms = extra.get("rms_px")
+    return CameraModel(
+        K, dist, (width, height), model, float(rms) if isinstance(rms, (int, float)) else None, sha256_file(path), str(path)
+    )

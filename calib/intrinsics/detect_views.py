@@ -1,0 +1,88 @@
+"""Detecting the board in a set of image files, in parallel over all cores."""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from calib.errors import InputError
+from calib.files import sha256_file
+from calib.intrinsics.image_set import read_gray
+from calib.views import ObservedView
+
+
+@dataclass
+class ImageOutcome:
+    """What happened to one image: `view` is None when the board was not found."""
+
+    path: Path
+    size_px: tuple[int, int]
+    view: ObservedView | None
+
+
+@dataclass
+class DetectionRun:
+    """The result of detecting the board over a set of images of one size (`image_size_px` = (width, height))."""
+
+    image_size_px: tuple[int, int]
+    outcomes: list[ImageOutcome] = field(default_factory=list)
+
+    @property
+    def views(self) -> list[ObservedView]:
+        return [o.view for o in self.outcomes if o.view is not None]
+
+    @property
+    def not_found(self) -> list[Path]:
+        return [o.path for o in self.outcomes if o.view is None]
+
+
+def _detect_one(path: Path, board, detector: str) -> ImageOutcome:
+    gray = read_gray(path)
+    detection = board.detect(gray, detector)
+    size = (int(gray.shape[1]), int(gray.shape[0]))
+    if detection is None:
+        return ImageOutcome(path, size, None)
+    view = ObservedView(
+        name=path.name,
+        image_points_px=detection.image_points_px,
+        object_points_m=detection.object_points_m,
+        method=detection.method,
+        source_sha256=sha256_file(path),
+    )
+    return ImageOutcome(path, size, view)
+
+
+def detect_board_in_images(paths, board, detector="classic", jobs=None, on_image_done=None) -> DetectionRun:
+    """Detect `board` in every image of `paths`, using `jobs` threads (default: all cores).
+
+    OpenCV releases the GIL inside its detectors, so threads scale over cores. `on_image_done(outcome)` is called
+    once per image as it finishes (for progress display). Raises InputError for unreadable images, mixed image
+    sizes, or a board found in none of the images.
+    """
+    paths = [Path(p) for p in paths]
+    jobs = jobs or os.cpu_count() or 1
+    outcomes: list[ImageOutcome] = []
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        for outcome in pool.map(lambda p: _detect_one(p, board, detector), paths):
+            if on_image_done is not None:
+                on_image_done(outcome)
+            outcomes.append(outcome)
+    first = outcomes[0]
+    for outcome in outcomes[1:]:
+        if outcome.size_px != first.size_px:
+            raise InputError(
+                f"image size {outcome.size_px[0]}x{outcome.size_px[1]} differs from "
+                f"{first.size_px[0]}x{first.size_px[1]} of {first.path.name}; one camera resolution per calibration",
+                outcome.path,
+            )
+    run = DetectionRun(first.size_px, outcomes)
+    if not run.views:
+        folder = paths[0].parent
+        raise InputError(
+            f"{board.label()} not found in any of the {len(paths)} images; check --board or --pattern "
+            f"(inner corners, e.g. 9x6 for a 10x7-square board)",
+            folder,
+        )
+    return run

@@ -1,0 +1,47 @@
+"""Finding and reading the calibration images named by a folder or a glob."""
+
+from __future__ import annotations
+
+import glob
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from calib.errors import InputError
+
+IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp")
+_GLOB_CHARACTERS = set("*?[")
+
+
+def list_images(spec) -> list[Path]:
+    """Return the image files named by `spec`, sorted by name.
+
+    `spec` is a folder (its files with an image extension; other files are ignored) or a glob pattern.
+    """
+    spec = str(spec)
+    path = Path(spec)
+    if path.is_dir():
+        images = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS)
+        if not images:
+            raise InputError(f"no images ({', '.join(IMAGE_EXTENSIONS)}) in this folder", path)
+        return images
+    if _GLOB_CHARACTERS & set(spec):
+        images = sorted(Path(p) for p in glob.glob(spec) if Path(p).is_file())
+        if not images:
+            raise InputError("no files match this pattern", spec)
+        return images
+    if path.is_file():
+        return [path]
+    raise InputError("folder not found", path)
+
+
+def read_gray(path) -> np.ndarray:
+    """Read an image file as grey uint8; a missing, unreadable or corrupt file raises InputError."""
+    data = np.fromfile(str(path), dtype=np.uint8) if Path(path).is_file() else None
+    if data is None:
+        raise InputError("image not found", path)
+    image = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None
+    if image is None:
+        raise InputError("unreadable or corrupt image", path)
+    return image

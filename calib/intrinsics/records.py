@@ -1,0 +1,79 @@
+"""Turning an `IntrinsicsRun` into its records: camera.yaml, the JSON summary, and the report beside them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from calib import __version__
+from calib.camera_file import CAMERA_FILE_FORMAT_VERSION, camera_info_mapping
+from calib.files import atomic_write_text, dump_yaml, utc_now_iso
+from calib.intrinsics import zhang
+from calib.intrinsics.report import write_intrinsics_report
+from calib.intrinsics.worst_view import explain_worst_view
+
+
+def camera_file_mapping(run, camera_name="camera") -> dict:
+    """The full camera.yaml content: ROS camera_info keys, then our `calibration` block."""
+    result = run.result
+    worst = explain_worst_view(result)
+    data = camera_info_mapping(
+        result.camera_matrix, result.dist_coeffs, result.image_size_px, result.options.ros_model, camera_name
+    )
+    data["calibration"] = {
+        "format_version": CAMERA_FILE_FORMAT_VERSION,
+        "created_at": utc_now_iso(),
+        "software_version": __version__,
+        "method": "zhang (OpenCV calibrateCameraExtended)",
+        "model_options": {
+            "distortion": result.options.distortion,
+            "fix_aspect": result.options.fix_aspect,
+            "zero_tangential": result.options.zero_tangential,
+            "fix_k3": result.options.fix_k3,
+        },
+        "rms_px": result.rms_px,
+        "std_devs": result.std_devs,
+        "views_used": len(result.used),
+        "per_view_rms_px": {f.view.name: round(f.rms_px, 5) for f in result.used},
+        "rejected_views": [{"name": f.view.name, "rms_px": round(f.rms_px, 5)} for f in result.rejected],
+        "outlier_rule": {"ratio_to_median": zhang.OUTLIER_RATIO, "floor_px": zhang.OUTLIER_FLOOR_PX},
+        "board_not_found": list(run.not_found),
+        "worst_view": worst["explanation"] if worst else None,
+        "weak_data": [f.as_dict() for f in run.findings],
+        "board": run.board.describe() if run.board is not None else None,
+        "inputs_sha256": run.inputs,
+    }
+    return data
+
+
+def summary(run) -> dict:
+    """The machine-readable summary printed by `--json`."""
+    result = run.result
+    K = result.camera_matrix
+    return {
+        "fx": float(K[0, 0]),
+        "fy": float(K[1, 1]),
+        "cx": float(K[0, 2]),
+        "cy": float(K[1, 2]),
+        "dist": [float(v) for v in result.dist_coeffs],
+        "rms_px": result.rms_px,
+        "views_used": len(result.used),
+        "views_rejected": [{"name": f.view.name, "rms_px": f.rms_px} for f in result.rejected],
+    }
+
+
+def report_path_for(camera_path) -> Path:
+    """The report PNG that belongs beside a camera file: camera.yaml -> camera_report.png."""
+    camera_path = Path(camera_path)
+    return camera_path.with_name(camera_path.stem + "_report.png")
+
+
+def write_intrinsics_outputs(run, camera_path, camera_name="camera") -> tuple[Path, Path]:
+    """Write the report, then camera.yaml, each atomically; returns both paths."""
+    camera_path = Path(camera_path)
+    mapping = camera_file_mapping(run, camera_name)
+    report = report_path_for(camera_path)
+    write_intrinsics_report(
+        report, run.result, mapping["calibration"]["worst_view"] or "", f"{camera_path.name}: RMS {run.result.rms_px:.3f} px"
+    )
+    atomic_write_text(camera_path, dump_yaml(mapping))
+    return camera_path, report

@@ -1,0 +1,69 @@
+"""The PNG report beside camera.yaml: per-view errors, corner coverage heat map, residual vectors."""
+
+from __future__ import annotations
+
+import io
+import textwrap
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from calib.files import atomic_write_bytes  # noqa: E402
+from calib.intrinsics.data_quality import corner_coverage_counts  # noqa: E402
+
+
+def _per_view_panel(ax, result):
+    names = [f.view.name for f in result.fits]
+    rms = [f.rms_px for f in result.fits]
+    colours = ["tab:red" if f.rejected else "tab:blue" for f in result.fits]
+    ax.bar(range(len(names)), rms, color=colours)
+    ax.axhline(result.rms_px, color="k", linestyle="--", linewidth=1, label=f"overall RMS {result.rms_px:.3f} px")
+    ax.set_xticks(range(len(names)), names, rotation=70, fontsize=7)
+    ax.set_ylabel("RMS reprojection error (px)")
+    ax.set_title("Per-view error (red: rejected)")
+    ax.legend(fontsize=8)
+
+
+def _coverage_panel(ax, result):
+    points = np.vstack([f.view.image_points_px for f in result.used])
+    counts = corner_coverage_counts(points, result.image_size_px)
+    width, height = result.image_size_px
+    shown = ax.imshow(counts, extent=(0, width, height, 0), cmap="viridis", interpolation="nearest")
+    ax.set_title("Corner coverage (corners per cell)")
+    ax.set_xlabel("u (px)")
+    ax.set_ylabel("v (px)")
+    plt.colorbar(shown, ax=ax, fraction=0.035)
+
+
+def _residual_panel(ax, result):
+    width, height = result.image_size_px
+    points = np.vstack([f.view.image_points_px for f in result.used])
+    residuals = np.vstack([f.residuals_px for f in result.used])
+    scale = 0.05 * width / max(float(np.percentile(np.linalg.norm(residuals, axis=1), 95)), 1e-9)
+    ax.quiver(points[:, 0], points[:, 1], residuals[:, 0] * scale, residuals[:, 1] * scale,
+              angles="xy", scale_units="xy", scale=1, width=0.002, color="tab:purple")
+    ax.set_xlim(0, width)
+    ax.set_ylim(height, 0)
+    ax.set_aspect("equal")
+    ax.set_title(f"Residual vectors (x{scale:.0f})")
+
+
+def write_intrinsics_report(path, result, worst_view_text: str, title: str) -> None:
+    """Render the three-panel report and the worst-view explanation to a PNG file (written atomically)."""
+    figure = plt.figure(figsize=(15, 5.8))
+    grid = figure.add_gridspec(2, 3, height_ratios=[5, 1])
+    _per_view_panel(figure.add_subplot(grid[0, 0]), result)
+    _coverage_panel(figure.add_subplot(grid[0, 1]), result)
+    _residual_panel(figure.add_subplot(grid[0, 2]), result)
+    note = figure.add_subplot(grid[1, :])
+    note.axis("off")
+    note.text(0, 0.9, "\n".join(textwrap.wrap(worst_view_text, 190)), va="top", fontsize=9, family="monospace")
+    figure.suptitle(title)
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=90)
+    plt.close(figure)
+    atomic_write_bytes(path, buffer.getvalue())

@@ -1,0 +1,144 @@
+"""Render a synthetic grey camera image of a checkerboard, with exact ground-truth corner pixels.
+
+Every output pixel is the average of n x n sub-samples; each sub-sample's ray is undistorted through the camera
+model, intersected with the board plane and coloured by the analytic checker pattern. Optics blur, uneven
+lighting and sensor noise are then applied in image space. The ground-truth corners are the board's object points
+projected by the same camera model (OpenCV convention: pixel centres at integer coordinates).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from calib.boards import Checkerboard
+from sim.camera_model import PinholeCamera
+
+DARK_DN = 35.0  # grey level of a dark square under unit illumination
+WHITE_DN = 215.0  # grey level of white paper under unit illumination
+TABLE_REFLECTANCE = 0.45  # mid-grey table beyond the paper, on the dark (0) to white (1) scale
+QUIET_ZONE_SQUARES = 2.0  # white paper margin around the outer squares, in squares
+
+
+@dataclass(frozen=True)
+class RenderedView:
+    """A rendered image (H x W uint8 grey), the exact corner pixels (N x 2 float64, board.object_points() order)
+    and whether every corner lies in front of the camera and inside the image."""
+
+    image: np.ndarray
+    corners_px: np.ndarray
+    all_corners_visible: bool
+
+
+def project_board_corners(camera: PinholeCamera, board: Checkerboard, T_cam_board: np.ndarray):
+    """Project the board's inner corners into the image.
+
+    `T_cam_board` is the 4x4 pose of the board in the camera frame (metres). Returns (corners_px N x 2 float64,
+    all_in_front: True when every corner has positive depth).
+    """
+    T_cam_board = np.asarray(T_cam_board, dtype=np.float64)
+    corners_cam_m = board.object_points() @ T_cam_board[:3, :3].T + T_cam_board[:3, 3]
+    return camera.project(corners_cam_m), bool(np.all(corners_cam_m[:, 2] > 0))
+
+
+def render_board_view(
+    camera: PinholeCamera,
+    board: Checkerboard,
+    T_cam_board: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    supersample: int = 4,
+    blur_sigma_px: float = 0.5,
+    noise_sigma_dn: float = 1.5,
+    lighting_gradient: float = 0.25,
+    vignetting: float = 0.2,
+) -> RenderedView:
+    """Render the board seen by `camera` at pose `T_cam_board` (4x4, metres).
+
+    `supersample` is the sub-samples per pixel along each axis, `blur_sigma_px` the Gaussian optics blur (pixels,
+    0 for none), `noise_sigma_dn` the Gaussian sensor noise (grey levels), `lighting_gradient` the peak-to-peak
+    relative gain of a linear illumination ramp in a random direction, and `vignetting` the relative gain loss at
+    the image corners. `rng` draws the ramp direction and the noise, so equal seeds give equal images.
+    """
+    reflectance = _supersampled_reflectance(camera, board, np.asarray(T_cam_board, dtype=np.float64), supersample)
+    if blur_sigma_px > 0:
+        reflectance = cv2.GaussianBlur(reflectance, (0, 0), blur_sigma_px, borderType=cv2.BORDER_REPLICATE)
+    radiance_dn = DARK_DN + (WHITE_DN - DARK_DN) * reflectance
+    gain = _illumination_gain(camera.width_px, camera.height_px, rng, lighting_gradient, vignetting)
+    image_dn = radiance_dn * gain + rng.normal(0.0, noise_sigma_dn, radiance_dn.shape)
+    image = np.clip(np.rint(image_dn), 0, 255).astype(np.uint8)
+
+    corners_px, in_front = project_board_corners(camera, board, T_cam_board)
+    inside = (
+        (corners_px[:, 0] >= 0)
+        & (corners_px[:, 0] <= camera.width_px - 1)
+        & (corners_px[:, 1] >= 0)
+        & (corners_px[:, 1] <= camera.height_px - 1)
+    )
+    return RenderedView(image=image, corners_px=corners_px, all_corners_visible=in_front and bool(np.all(inside)))
+
+
+def _supersampled_reflectance(
+    camera: PinholeCamera, board: Checkerboard, T_cam_board: np.ndarray, supersample: int
+) -> np.ndarray:
+    """Per-pixel mean reflectance (0 dark square, 1 white paper) over n x n sub-samples, H x W float32."""
+    n = int(supersample)
+    if n < 1:
+        raise ValueError(f"supersample must be >= 1, got {supersample}")
+    width, height = camera.width_px, camera.height_px
+    # Sub-sample j covers pixel j // n at offset ((j % n) + 0.5) / n - 0.5 from that pixel's centre.
+    u_px = (np.arange(width * n) + 0.5) / n - 0.5
+    v_px = (np.arange(height * n) + 0.5) / n - 0.5
+    x, y = camera.pixel_rays(*np.meshgrid(u_px, v_px))
+
+    # Board plane z = 0: camera point = [r1 r2 t] (X, Y, 1), so (X, Y, 1) ~ inv([r1 r2 t]) (x, y, 1).
+    H_board_ray = np.linalg.inv(T_cam_board[:3, [0, 1, 3]])
+    w = H_board_ray[2, 0] * x + H_board_ray[2, 1] * y + H_board_ray[2, 2]
+    board_x_m = (H_board_ray[0, 0] * x + H_board_ray[0, 1] * y + H_board_ray[0, 2]) / w
+    board_y_m = (H_board_ray[1, 0] * x + H_board_ray[1, 1] * y + H_board_ray[1, 2]) / w
+    in_front = w > 0  # the ray meets the plane at depth 1 / w
+
+    reflectance = _pattern_reflectance(board, board_x_m, board_y_m)
+    reflectance[~in_front] = TABLE_REFLECTANCE
+    return reflectance.reshape(height, n, width, n).mean(axis=(1, 3))
+
+
+def _pattern_reflectance(board: Checkerboard, board_x_m: np.ndarray, board_y_m: np.ndarray) -> np.ndarray:
+    """Reflectance of the printed board at board-frame points (metres), float32 of the same shape.
+
+    The (cols+1) x (rows+1) squares span x in [-s, cols*s], y in [-s, rows*s]; square (ix, iy) =
+    (floor(x/s) + 1, floor(y/s) + 1) is dark when ix + iy is even. White paper extends QUIET_ZONE_SQUARES beyond
+    the squares; the table (TABLE_REFLECTANCE) lies beyond the paper.
+    """
+    s = board.square_size_m
+    ix = np.floor(board_x_m / s) + 1
+    iy = np.floor(board_y_m / s) + 1
+    on_squares = (ix >= 0) & (ix <= board.cols) & (iy >= 0) & (iy <= board.rows)
+    dark = on_squares & ((ix + iy) % 2 == 0)
+    edge_m = s + QUIET_ZONE_SQUARES * s  # paper edge beyond the first / last inner corner
+    on_paper = (
+        (board_x_m >= -edge_m)
+        & (board_x_m <= (board.cols - 1) * s + edge_m)
+        & (board_y_m >= -edge_m)
+        & (board_y_m <= (board.rows - 1) * s + edge_m)
+    )
+    reflectance = np.where(on_paper, np.float32(1.0), np.float32(TABLE_REFLECTANCE)).astype(np.float32)
+    reflectance[dark] = 0.0
+    return reflectance
+
+
+def _illumination_gain(
+    width: int, height: int, rng: np.random.Generator, lighting_gradient: float, vignetting: float
+) -> np.ndarray:
+    """Relative illumination per pixel (H x W): a linear ramp of peak-to-peak `lighting_gradient` along a random
+    direction, times radial vignetting falling to 1 - `vignetting` at the image corners."""
+    angle = rng.uniform(0.0, 2.0 * np.pi)
+    du = np.arange(width) - (width - 1) / 2.0
+    dv = np.arange(height)[:, None] - (height - 1) / 2.0
+    along = du * np.cos(angle) + dv * np.sin(angle)
+    half_extent = abs(np.cos(angle)) * (width - 1) / 2.0 + abs(np.sin(angle)) * (height - 1) / 2.0
+    ramp = 1.0 + lighting_gradient * along / (2.0 * half_extent)
+    radius_sq = (du**2 + dv**2) / (((width - 1) / 2.0) ** 2 + ((height - 1) / 2.0) ** 2)
+    return ramp * (1.0 - vignetting * radius_sq)
