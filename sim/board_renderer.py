@@ -19,7 +19,7 @@ from sim.camera_model import PinholeCamera
 DARK_DN = 35.0  # grey level of a dark square under unit illumination
 WHITE_DN = 215.0  # grey level of white paper under unit illumination
 TABLE_REFLECTANCE = 0.45  # mid-grey table beyond the paper, on the dark (0) to white (1) scale
-QUIET_ZONE_SQUARES = 2.0  # white paper margin around the outer squares, in squares
+QUIET_ZONE_SQUARES = 2  # white paper margin around the outer squares, whole squares (cells stay one colour)
 
 
 @dataclass(frozen=True)
@@ -83,50 +83,78 @@ def render_board_view(
 def _supersampled_reflectance(
     camera: PinholeCamera, board: Checkerboard, T_cam_board: np.ndarray, supersample: int
 ) -> np.ndarray:
-    """Per-pixel mean reflectance (0 dark square, 1 white paper) over n x n sub-samples, H x W float32."""
+    """Per-pixel mean reflectance (0 dark square, 1 white paper) over n x n sub-samples, H x W float32.
+
+    The board plane is cut into convex cells (the squares, the quiet-zone squares and table regions, see
+    `_cell_labels`), and rays behind the camera form one more convex region. A pixel whose four corners fall in
+    the same region lies wholly inside it, so its mean is that region's reflectance; only the pixels straddling an
+    edge are sub-sampled, at offsets ((i + 0.5) / n - 0.5) from the pixel centre. The result equals sub-sampling
+    every pixel.
+    """
     n = int(supersample)
     if n < 1:
         raise ValueError(f"supersample must be >= 1, got {supersample}")
     width, height = camera.width_px, camera.height_px
-    # Sub-sample j covers pixel j // n at offset ((j % n) + 0.5) / n - 0.5 from that pixel's centre.
-    u_px = (np.arange(width * n) + 0.5) / n - 0.5
-    v_px = (np.arange(height * n) + 0.5) / n - 0.5
-    x, y = camera.pixel_rays(*np.meshgrid(u_px, v_px))
-
     # Board plane z = 0: camera point = [r1 r2 t] (X, Y, 1), so (X, Y, 1) ~ inv([r1 r2 t]) (x, y, 1).
     H_board_ray = np.linalg.inv(T_cam_board[:3, [0, 1, 3]])
-    w = H_board_ray[2, 0] * x + H_board_ray[2, 1] * y + H_board_ray[2, 2]
-    board_x_m = (H_board_ray[0, 0] * x + H_board_ray[0, 1] * y + H_board_ray[0, 2]) / w
-    board_y_m = (H_board_ray[1, 0] * x + H_board_ray[1, 1] * y + H_board_ray[1, 2]) / w
-    in_front = w > 0  # the ray meets the plane at depth 1 / w
+    lut = _cell_reflectance_table(board)
 
-    reflectance = _pattern_reflectance(board, board_x_m, board_y_m)
-    reflectance[~in_front] = TABLE_REFLECTANCE
-    return reflectance.reshape(height, n, width, n).mean(axis=(1, 3))
+    corner_u_px, corner_v_px = np.meshgrid(np.arange(width + 1) - 0.5, np.arange(height + 1) - 0.5)
+    corners = _cell_labels(board, camera, H_board_ray, corner_u_px, corner_v_px)
+    top_left = corners[:-1, :-1]
+    uniform = (top_left == corners[:-1, 1:]) & (top_left == corners[1:, :-1]) & (top_left == corners[1:, 1:])
+    reflectance = lut[top_left]
 
-
-def _pattern_reflectance(board: Checkerboard, board_x_m: np.ndarray, board_y_m: np.ndarray) -> np.ndarray:
-    """Reflectance of the printed board at board-frame points (metres), float32 of the same shape.
-
-    The (cols+1) x (rows+1) squares span x in [-s, cols*s], y in [-s, rows*s]; square (ix, iy) =
-    (floor(x/s) + 1, floor(y/s) + 1) is dark when ix + iy is even. White paper extends QUIET_ZONE_SQUARES beyond
-    the squares; the table (TABLE_REFLECTANCE) lies beyond the paper.
-    """
-    s = board.square_size_m
-    ix = np.floor(board_x_m / s) + 1
-    iy = np.floor(board_y_m / s) + 1
-    on_squares = (ix >= 0) & (ix <= board.cols) & (iy >= 0) & (iy <= board.rows)
-    dark = on_squares & ((ix + iy) % 2 == 0)
-    edge_m = s + QUIET_ZONE_SQUARES * s  # paper edge beyond the first / last inner corner
-    on_paper = (
-        (board_x_m >= -edge_m)
-        & (board_x_m <= (board.cols - 1) * s + edge_m)
-        & (board_y_m >= -edge_m)
-        & (board_y_m <= (board.rows - 1) * s + edge_m)
-    )
-    reflectance = np.where(on_paper, np.float32(1.0), np.float32(TABLE_REFLECTANCE)).astype(np.float32)
-    reflectance[dark] = 0.0
+    rows, cols = np.nonzero(~uniform)
+    offsets = (np.arange(n) + 0.5) / n - 0.5
+    offset_u, offset_v = (grid.ravel() for grid in np.meshgrid(offsets, offsets))
+    samples = _cell_labels(board, camera, H_board_ray, cols[:, None] + offset_u, rows[:, None] + offset_v)
+    reflectance[rows, cols] = lut[samples].mean(axis=1)
     return reflectance
+
+
+def _cell_labels(
+    board: Checkerboard, camera: PinholeCamera, H_board_ray: np.ndarray, u_px: np.ndarray, v_px: np.ndarray
+) -> np.ndarray:
+    """Label the board-plane cell each pixel position's ray meets (int array shaped like `u_px`).
+
+    Cells are the squares of side s indexed (ix, iy) = (floor(x/s) + 1, floor(y/s) + 1), with each index clipped
+    to one cell beyond the paper, so every cell (including the clipped table strips and quadrants) is convex and
+    of one colour. Rays meeting the plane behind the camera get the last label of `_cell_reflectance_table`.
+    """
+    x, y = camera.pixel_rays(u_px, v_px)
+    w = H_board_ray[2, 0] * x + H_board_ray[2, 1] * y + H_board_ray[2, 2]  # the ray meets the plane at depth 1/w
+    first, span_x, span_y = _cell_index_range(board)
+    with np.errstate(divide="ignore", invalid="ignore"):  # rays parallel to the plane; masked by w > 0 below
+        board_x_m = (H_board_ray[0, 0] * x + H_board_ray[0, 1] * y + H_board_ray[0, 2]) / w
+        board_y_m = (H_board_ray[1, 0] * x + H_board_ray[1, 1] * y + H_board_ray[1, 2]) / w
+        ix = np.clip(np.floor(board_x_m / board.square_size_m) + 1, first, first + span_x - 1) - first
+        iy = np.clip(np.floor(board_y_m / board.square_size_m) + 1, first, first + span_y - 1) - first
+        labels = np.where(w > 0, iy * span_x + ix, span_x * span_y)
+    return labels.astype(np.intp)
+
+
+def _cell_index_range(board: Checkerboard) -> tuple[int, int, int]:
+    """The lowest clipped cell index (the table beyond the paper's low edge) and the cell counts along x and y."""
+    first = -QUIET_ZONE_SQUARES - 1
+    return first, board.cols - 2 * first + 1, board.rows - 2 * first + 1
+
+
+def _cell_reflectance_table(board: Checkerboard) -> np.ndarray:
+    """Reflectance of every cell label of `_cell_labels` (float32; the last entry is the behind-camera label).
+
+    The (cols+1) x (rows+1) squares span x in [-s, cols*s], y in [-s, rows*s]; square (ix, iy) is dark when
+    ix + iy is even. White paper extends QUIET_ZONE_SQUARES squares beyond them; beyond the paper, and behind the
+    camera, is the table.
+    """
+    first, span_x, span_y = _cell_index_range(board)
+    ix = np.arange(first, first + span_x)
+    iy = np.arange(first, first + span_y)[:, None]
+    on_paper = (ix > first) & (ix < first + span_x - 1) & (iy > first) & (iy < first + span_y - 1)
+    on_squares = (ix >= 0) & (ix <= board.cols) & (iy >= 0) & (iy <= board.rows)
+    cells = np.where(on_paper, 1.0, TABLE_REFLECTANCE)
+    cells[on_squares & ((ix + iy) % 2 == 0)] = 0.0
+    return np.append(cells.ravel(), TABLE_REFLECTANCE).astype(np.float32)
 
 
 def _illumination_gain(

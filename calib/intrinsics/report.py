@@ -60,7 +60,7 @@ def write_intrinsics_report(path, result, worst_view_text: str, title: str) -> N
     _residual_panel(figure.add_subplot(grid[0, 2]), result)
     note = figure.add_subplot(grid[1, :])
     note.axis("off")
-    note.text(0, 0.9, "\n".join(textwrap.wrap(worst_view_text, 190)), va="top", fontsize=9, family="monospace")
+    note.text(0, 0.9, "\n".join(textwrap.wrap(worst_view_text, 160)), va="top", fontsize=9, family="monospace")
     figure.suptitle(title)
     figure.tight_layout()
     buffer = io.BytesIO()

@@ -1,0 +1,44 @@
+"""Shared test helpers: the repository paths, the external data folder, and running the CLI as a user would."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+SHARED_DATA = REPO.parent / "shared" / "data"
+SAMPLE_BOARDS = REPO / "data" / "sample_boards"
+
+
+def shared_data(name: str) -> Path:
+    """Path of a folder of ../shared/data; skips the test with a clear message when it is absent."""
+    path = SHARED_DATA / name
+    if not path.is_dir():
+        pytest.skip(f"external data folder {path} is absent (it ships beside the repo as ../shared/data)")
+    return path
+
+
+def run_cli(*args, timeout=240, cwd=None, script="calib") -> subprocess.CompletedProcess:
+    """Run a console command (`calib` or `grasp`) in a child process and capture its output."""
+    code = f"import sys, cli; sys.exit(cli.{'main' if script == 'calib' else script + '_main'}())"
+    return subprocess.run(
+        [sys.executable, "-c", code, *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd or REPO,
+    )
+
+
+def assert_clean_input_error(proc: subprocess.CompletedProcess, *fragments: str) -> str:
+    """Check a bad-input exit: code 2, one line on stderr naming every fragment, no traceback. Returns the line."""
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    assert "Traceback" not in proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, proc.stderr
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, lines[0])
+    return lines[0]
