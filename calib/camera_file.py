@@ -29,6 +29,7 @@ class CameraModel:
     rms_px: float | None = None
     source_sha256: str | None = None
     source_path: str | None = None
+    std_devs: dict | None = None
 
 
 def ros_matrix(values, rows: int, cols: int) -> dict:
@@ -80,6 +81,8 @@ def read_camera_file(path) -> CameraModel:
     dist = _matrix(data, "distortion_coefficients", 1, ROS_DISTORTION_COUNTS[model], path).ravel()
     extra = data.get("calibration") if isinstance(data.get("calibration"), dict) else {}
     rms = extra.get("rms_px")
+    std_devs = extra.get("std_devs") if isinstance(extra.get("std_devs"), dict) else None
     return CameraModel(
-        K, dist, (width, height), model, float(rms) if isinstance(rms, (int, float)) else None, sha256_file(path), str(path)
+        K, dist, (width, height), model, float(rms) if isinstance(rms, (int, float)) else None, sha256_file(path),
+        str(path), std_devs,
     )

@@ -1,7 +1,8 @@
 """Render a synthetic grey camera image of a checkerboard, with exact ground-truth corner pixels.
 
 Every output pixel is the average of n x n sub-samples; each sub-sample's ray is undistorted through the camera
-model, intersected with the board plane and coloured by the analytic checker pattern. Optics blur, uneven
+model, intersected with the board plane and coloured by the analytic checker pattern (only pixels that straddle an
+edge are actually sub-sampled; the others are uniform, see `_supersampled_reflectance`). Optics blur, uneven
 lighting and sensor noise are then applied in image space. The ground-truth corners are the board's object points
 projected by the same camera model (OpenCV convention: pixel centres at integer coordinates).
 """
@@ -32,7 +33,9 @@ class RenderedView:
     all_corners_visible: bool
 
 
-def project_board_corners(camera: PinholeCamera, board: Checkerboard, T_cam_board: np.ndarray):
+def project_board_corners(
+    camera: PinholeCamera, board: Checkerboard, T_cam_board: np.ndarray
+) -> tuple[np.ndarray, bool]:
     """Project the board's inner corners into the image.
 
     `T_cam_board` is the 4x4 pose of the board in the camera frame (metres). Returns (corners_px N x 2 float64,
@@ -88,8 +91,8 @@ def _supersampled_reflectance(
     The board plane is cut into convex cells (the squares, the quiet-zone squares and table regions, see
     `_cell_labels`), and rays behind the camera form one more convex region. A pixel whose four corners fall in
     the same region lies wholly inside it, so its mean is that region's reflectance; only the pixels straddling an
-    edge are sub-sampled, at offsets ((i + 0.5) / n - 0.5) from the pixel centre. The result equals sub-sampling
-    every pixel.
+    edge are sub-sampled (see `_subsample_offsets`). The result equals sub-sampling every pixel (up to the lens
+    distortion's curvature across one pixel, ~1e-5 px) at about a tenth of the cost.
     """
     n = int(supersample)
     if n < 1:
@@ -106,11 +109,23 @@ def _supersampled_reflectance(
     reflectance = lut[top_left]
 
     rows, cols = np.nonzero(~uniform)
-    offsets = (np.arange(n) + 0.5) / n - 0.5
-    offset_u, offset_v = (grid.ravel() for grid in np.meshgrid(offsets, offsets))
+    offset_u, offset_v = _subsample_offsets(n)
     samples = _cell_labels(board, camera, H_board_ray, cols[:, None] + offset_u, rows[:, None] + offset_v)
     reflectance[rows, cols] = lut[samples].mean(axis=1)
     return reflectance
+
+
+def _subsample_offsets(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-sample offsets (u, v) from the pixel centre in pixels, n*n of each: one sample in each cell of an
+    n x n grid over the pixel, shifted within its cell so that no two samples share a column or a row.
+
+    Sample (i, j) sits at ((i*n + j + 0.5) / n^2 - 0.5, (j*n + i + 0.5) / n^2 - 0.5). A plain grid at
+    ((i + 0.5) / n - 0.5, (j + 0.5) / n - 0.5) resolves an edge along a pixel axis only to 1/n px, which biases
+    corner detection on a board held square to the camera by up to ~0.1 px at n = 4; this pattern resolves it
+    to 1/n^2 px at the same cost. For n = 1 the single sample is the pixel centre.
+    """
+    i, j = (grid.ravel() for grid in np.meshgrid(np.arange(n), np.arange(n)))
+    return (i * n + j + 0.5) / n**2 - 0.5, (j * n + i + 0.5) / n**2 - 0.5
 
 
 def _cell_labels(

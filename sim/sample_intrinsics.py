@@ -1,0 +1,193 @@
+"""Generate a synthetic intrinsics-calibration image set with exact ground truth.
+
+The set mimics what a careful operator records with the cell's D435i colour camera and the default board: views
+at 0.3-0.6 m, tilted up to 45 degrees about varied axes, placed so that together they cover the image centre,
+edges and corners, every corner at least 15 px inside the image. Everything is drawn from one seed, so the same
+seed gives byte-identical files.
+
+Run `python -m sim.sample_intrinsics [--out DIR] [--seed N] [--views N]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from calib.boards import DEFAULT_BOARD_FILE, Checkerboard, load_board
+from calib.files import atomic_write_bytes, atomic_write_text, dump_yaml
+from sim.board_renderer import project_board_corners, render_board_view
+from sim.camera_model import PinholeCamera, d435i_color_camera
+
+DEFAULT_OUT_DIR = Path(__file__).resolve().parent.parent / "data" / "sample_boards" / "intrinsics"
+DEFAULT_SEED = 20261213
+
+EDGE_MARGIN_PX = 15.0  # every corner of every view at least this far inside the image
+PLACEMENT_MARGIN_PX = 16.0  # where the placement aims, a little inside EDGE_MARGIN_PX
+DISTANCE_RANGE_M = (0.30, 0.60)  # depth of the board centre
+TILT_RANGE_RAD = (np.radians(20.0), np.radians(45.0))  # board normal away from the line of sight
+MAX_TILT_FROM_AXIS_RAD = np.radians(45.0)  # and at most this far from the optical axis
+MAX_ROLL_RAD = np.radians(35.0)  # board rotation about its normal
+ANCHOR_JITTER = 0.25  # random shift of a middle placement anchor, as a fraction of the free image span
+CORNER_REACH_PX = 20.0  # a view anchored at an image corner puts a board corner this close to it
+MAX_POSE_DRAWS = 200
+SUPERSAMPLE = 8  # 8 x 8 sub-samples: anti-aliasing error well below the detectors' own (~0.04 px vs ~0.05 at 4)
+
+
+def generate_intrinsics_samples(out_dir=DEFAULT_OUT_DIR, seed: int = DEFAULT_SEED, views: int = 24) -> Path:
+    """Render `views` board images `view_00.png`, ... into `out_dir` and write `ground_truth.yaml` beside them.
+
+    Returns the ground-truth file's path. The YAML holds the seed, image size (px), camera matrix (px),
+    plumb_bob distortion, the board, and per view its name, T_cam_board (4x4, metres) and exact corner pixels.
+    """
+    out_dir = Path(out_dir)
+    rng = np.random.default_rng(seed)
+    camera = d435i_color_camera()
+    board = load_board(DEFAULT_BOARD_FILE)
+
+    view_records = []
+    for index, anchor in enumerate(_placement_anchors(views, rng)):
+        T_cam_board = _draw_pose(camera, board, anchor, rng)
+        render_settings = {
+            "supersample": SUPERSAMPLE,
+            "blur_sigma_px": float(rng.uniform(0.3, 0.8)),
+            "noise_sigma_dn": float(rng.uniform(1.0, 2.5)),
+            "lighting_gradient": float(rng.uniform(0.1, 0.3)),
+            "vignetting": float(rng.uniform(0.1, 0.25)),
+        }
+        view = render_board_view(camera, board, T_cam_board, rng, **render_settings)
+        name = f"view_{index:02d}.png"
+        encoded_ok, png = cv2.imencode(".png", view.image)
+        if not encoded_ok:
+            raise RuntimeError(f"PNG encoding failed for {name}")
+        atomic_write_bytes(out_dir / name, png.tobytes())
+        view_records.append(
+            {
+                "name": name,
+                "T_cam_board": [[float(value) for value in row] for row in T_cam_board],
+                "corners_px": [[round(float(u), 4), round(float(v), 4)] for u, v in view.corners_px],
+                "render": {key: round(value, 4) for key, value in render_settings.items()},
+            }
+        )
+
+    truth = {
+        "seed": int(seed),
+        "image_size": [camera.width_px, camera.height_px],
+        "camera_matrix": [[float(value) for value in row] for row in camera.K],
+        "distortion_model": "plumb_bob",
+        "distortion_coefficients": [float(value) for value in camera.dist],
+        "board": board.describe(),
+        "views": view_records,
+    }
+    truth_path = out_dir / "ground_truth.yaml"
+    atomic_write_text(truth_path, dump_yaml(truth))
+    return truth_path
+
+
+def _placement_anchors(views: int, rng: np.random.Generator) -> np.ndarray:
+    """Where each view's corner grid sits in the image, views x 2 in [0, 1] (0 = left/top edge, 1 = right/bottom).
+
+    The nine anchors of a 3 x 3 grid (corners, edge middles, centre) are used in turn, in shuffled order. Middle
+    coordinates are jittered by up to ANCHOR_JITTER; edge coordinates stay on the edge.
+    """
+    grid = np.array([(a_u, a_v) for a_v in (0.0, 0.5, 1.0) for a_u in (0.0, 0.5, 1.0)])
+    anchors = np.concatenate([rng.permutation(grid) for _ in range(-(-views // len(grid)))])[:views]
+    jitter = rng.uniform(-ANCHOR_JITTER, ANCHOR_JITTER, anchors.shape)
+    return np.where(anchors == 0.5, anchors + jitter, anchors)
+
+
+def _draw_pose(camera: PinholeCamera, board: Checkerboard, anchor: np.ndarray, rng: np.random.Generator):
+    """Draw a board pose T_cam_board (4x4, metres) whose corner grid sits at `anchor` in the image.
+
+    Depth, tilt (angle and direction) and roll are random. The board is turned to face the camera along the line
+    of sight to its centre, rolled about its normal, tilted about an axis across the line of sight, then slid
+    parallel to the image plane until its corners' bounding box sits at the anchor (twice, so the line of sight
+    matches the final place). A pose is re-drawn until its normal is within MAX_TILT_FROM_AXIS_RAD of the optical
+    axis and `_corners_inside` holds.
+    """
+    board_centre_m = np.array([(board.cols - 1) / 2, (board.rows - 1) / 2, 0.0]) * board.square_size_m
+    for _ in range(MAX_POSE_DRAWS):
+        tilt_rad = rng.uniform(*TILT_RANGE_RAD)
+        tilt_direction_rad = rng.uniform(0.0, 2.0 * np.pi)
+        roll_rad = rng.uniform(-MAX_ROLL_RAD, MAX_ROLL_RAD)
+        T_cam_board = None
+        centre_cam_m = np.array([0.0, 0.0, rng.uniform(*DISTANCE_RANGE_M)])
+        for _ in range(2):
+            R_cam_board = _board_rotation(centre_cam_m, tilt_rad, tilt_direction_rad, roll_rad)
+            T_cam_board = _slide_to_anchor(camera, board, R_cam_board, centre_cam_m, board_centre_m, anchor)
+            if T_cam_board is None:
+                break
+            centre_cam_m = T_cam_board[:3, :3] @ board_centre_m + T_cam_board[:3, 3]
+        if (
+            T_cam_board is not None
+            and T_cam_board[2, 2] >= np.cos(MAX_TILT_FROM_AXIS_RAD)
+            and _corners_inside(camera, board, T_cam_board, anchor)
+        ):
+            return T_cam_board
+    raise RuntimeError(f"no acceptable board pose found in {MAX_POSE_DRAWS} draws")
+
+
+def _board_rotation(centre_cam_m, tilt_rad: float, tilt_direction_rad: float, roll_rad: float) -> np.ndarray:
+    """R_cam_board for a board whose centre is at `centre_cam_m` (camera frame, metres): its normal (board z, into
+    the board) along the line of sight, rolled by `roll_rad` about that normal, then tilted by `tilt_rad` about the
+    axis across the line of sight at angle `tilt_direction_rad` (radians)."""
+    sight = centre_cam_m / np.linalg.norm(centre_cam_m)
+    turn_axis = np.cross([0.0, 0.0, 1.0], sight)
+    turn_rad = np.arctan2(np.linalg.norm(turn_axis), sight[2])
+    face = Rotation.from_rotvec(turn_axis / np.linalg.norm(turn_axis) * turn_rad if turn_rad > 0 else np.zeros(3))
+    tilt_axis = face.apply([np.cos(tilt_direction_rad), np.sin(tilt_direction_rad), 0.0])
+    tilt = Rotation.from_rotvec(tilt_rad * tilt_axis)
+    roll = Rotation.from_rotvec([0.0, 0.0, roll_rad])
+    return (tilt * face * roll).as_matrix()
+
+
+def _slide_to_anchor(camera, board, R_cam_board, centre_cam_m, board_centre_m, anchor, iterations: int = 8):
+    """Shift the board centre (camera frame, metres) at constant depth so the projected corners' bounding box
+    sits at `anchor` within the image inset by PLACEMENT_MARGIN_PX. Returns T_cam_board, or None when the board
+    is larger than the free image area."""
+    size_px = np.array([camera.width_px - 1, camera.height_px - 1], dtype=np.float64)
+    focal_px = np.array([camera.K[0, 0], camera.K[1, 1]])
+    centre_cam_m = centre_cam_m.copy()
+    T_cam_board = np.eye(4)
+    T_cam_board[:3, :3] = R_cam_board
+    for _ in range(iterations):
+        T_cam_board[:3, 3] = centre_cam_m - R_cam_board @ board_centre_m
+        corners_px, in_front = project_board_corners(camera, board, T_cam_board)
+        low_px, high_px = corners_px.min(axis=0), corners_px.max(axis=0)
+        free_px = size_px - 2 * PLACEMENT_MARGIN_PX - (high_px - low_px)
+        if not in_front or np.any(free_px < 0):
+            return None
+        shift_px = PLACEMENT_MARGIN_PX + anchor * free_px - low_px
+        centre_cam_m[:2] += shift_px / focal_px * centre_cam_m[2]
+    T_cam_board[:3, 3] = centre_cam_m - R_cam_board @ board_centre_m
+    return T_cam_board
+
+
+def _corners_inside(camera: PinholeCamera, board: Checkerboard, T_cam_board: np.ndarray, anchor: np.ndarray) -> bool:
+    """True when every corner is in front of the camera and at least EDGE_MARGIN_PX inside the image and, for an
+    anchor at an image corner, some board corner lies within CORNER_REACH_PX of that (inset) image corner."""
+    corners_px, in_front = project_board_corners(camera, board, T_cam_board)
+    high_px = np.array([camera.width_px - 1, camera.height_px - 1]) - EDGE_MARGIN_PX
+    if not (in_front and np.all(corners_px >= EDGE_MARGIN_PX) and np.all(corners_px <= high_px)):
+        return False
+    if not np.all((anchor == 0.0) | (anchor == 1.0)):
+        return True
+    image_corner_px = EDGE_MARGIN_PX + anchor * (high_px - EDGE_MARGIN_PX)
+    return bool(np.linalg.norm(corners_px - image_corner_px, axis=1).min() <= CORNER_REACH_PX)
+
+
+def main(argv=None) -> None:
+    """Command-line entry: generate the sample set and print the ground-truth path."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT_DIR, help="output folder")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
+    parser.add_argument("--views", type=int, default=24)
+    args = parser.parse_args(argv)
+    print(generate_intrinsics_samples(args.out, args.seed, args.views))
+
+
+if __name__ == "__main__":
+    main()
