@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+import numpy as np
+
 from calib.errors import CheckFailed, InputError
 
 
@@ -86,6 +88,68 @@ def cmd_intrinsics(args) -> int:
     return 0
 
 
+def _print_handeye(run) -> None:
+    from scipy.spatial.transform import Rotation
+
+    from calib.transforms import transform_distance
+
+    print(f"views used: {len(run.used)}, excluded: {len(run.excluded)}, board not found: {len(run.not_found)}, "
+          f"half-turned board orders resolved: {len(run.turned)}")
+    for entry in run.excluded:
+        print(f"  excluded {entry['image']}: {entry['reason']}")
+    for name in run.not_found:
+        print(f"  {name}: board not found")
+    print(f"{'method':12}{run.names.x + ' t (mm)':>30}{'rotvec (deg)':>28}{'spread mm':>11}{'deg':>8}{'vs refined mm/deg':>20}")
+    rows = [(name, entry) for name, entry in run.methods.items()]
+    for name, entry in rows:
+        if entry is None:
+            print(f"{name:12}{'failed':>30}")
+            continue
+        X, c = entry["X"], entry["consistency"]
+        dt, dr = transform_distance(X, run.X)
+        t = " ".join(f"{v * 1000:8.3f}" for v in X[:3, 3])
+        r = " ".join(f"{v:8.3f}" for v in np.degrees(Rotation.from_matrix(X[:3, :3]).as_rotvec()))
+        print(f"{name:12}{t:>30}{r:>28}{c['translation_rms_mm']:11.3f}{c['rotation_rms_deg']:8.4f}"
+              f"{dt * 1000:12.3f}/{np.degrees(dr):.4f}")
+    t = " ".join(f"{v * 1000:8.3f}" for v in run.X[:3, 3])
+    r = " ".join(f"{v:8.3f}" for v in np.degrees(Rotation.from_matrix(run.X[:3, :3]).as_rotvec()))
+    print(f"{'refined':12}{t:>30}{r:>28}")
+    sigma_t = " ".join(f"{v * 1000:.3f}" for v in run.sigma_translation_m)
+    sigma_r = " ".join(f"{np.degrees(v):.4f}" for v in run.sigma_rotation_rad)
+    print(f"1-sigma: translation {sigma_t} mm, rotation {sigma_r} deg")
+    if run.per_view_rms_px:
+        values = np.array(list(run.per_view_rms_px.values()))
+        print(f"per-view reprojection through the chain: median {np.median(values):.3f} px, max {values.max():.3f} px")
+    for warning in run.warnings:
+        print(f"weak motion: {warning}")
+
+
+def cmd_handeye(args) -> int:
+    from calib.boards import resolve_board
+    from calib.handeye.pipeline import calibrate_handeye
+    from calib.handeye.records import handeye_mapping, write_handeye_outputs
+    from calib.handeye.refine import RefinementOptions
+
+    board = resolve_board(args.board, args.pattern, args.square) if args.images else None
+    options = RefinementOptions(
+        robot_pose_corrections=not args.no_robot_corrections,
+        robot_sigma_m=args.robot_sigma_mm / 1000,
+        robot_sigma_rad=np.radians(args.robot_sigma_deg),
+        refine_intrinsics=args.refine_intrinsics,
+        pixel_sigma_px=args.pixel_sigma_px,
+    )
+    run = calibrate_handeye(args.poses, args.intrinsics, board, args.images, args.camera_poses, args.setup, options,
+                            args.detector)
+    out, report = write_handeye_outputs(run, args.out, args.intrinsics, camera_poses_only=args.images is None)
+    if args.json:
+        mapping = handeye_mapping(run, args.intrinsics, camera_poses_only=args.images is None)
+        print(json.dumps(mapping, indent=2))
+        return 0
+    _print_handeye(run)
+    print(f"wrote {out} and {report}")
+    return 0
+
+
 def cmd_sample_boards(args) -> int:
     from sim.sample_intrinsics import generate_intrinsics_samples
 
@@ -128,6 +192,24 @@ def build_calib_parser() -> argparse.ArgumentParser:
     intr.add_argument("--jobs", type=int, help="detection threads (default: all cores)")
     intr.add_argument("--json", action="store_true", help="print a machine-readable summary on stdout")
     intr.set_defaults(func=cmd_intrinsics)
+
+    he = commands.add_parser("handeye", help="hand-eye calibration: T_ee_cam (eye-in-hand) or T_base_cam")
+    he.add_argument("--poses", required=True, help="robot flange poses (YAML), paired with images by name")
+    he.add_argument("--images", help="folder or glob of board images")
+    he.add_argument("--camera-poses", help="board poses T_cam_board from another detector, instead of --images")
+    he.add_argument("--intrinsics", required=True, help="camera.yaml")
+    _add_board_options(he)
+    he.add_argument("--setup", choices=["eye-in-hand", "eye-to-hand"], default="eye-in-hand")
+    he.add_argument("--out", default="handeye.yaml")
+    he.add_argument("--no-robot-corrections", action="store_true",
+                    help="treat the robot poses as exact (no per-view pose corrections)")
+    he.add_argument("--robot-sigma-mm", type=float, default=0.1, help="robot repeatability, translation (mm)")
+    he.add_argument("--robot-sigma-deg", type=float, default=0.01, help="robot repeatability, rotation (deg)")
+    he.add_argument("--refine-intrinsics", action="store_true", help="also refine K and distortion")
+    he.add_argument("--pixel-sigma-px", type=float, help="corner noise (default: the intrinsics RMS)")
+    he.add_argument("--detector", choices=DETECTORS, default="classic")
+    he.add_argument("--json", action="store_true")
+    he.set_defaults(func=cmd_handeye)
 
     samples = commands.add_parser("sample-boards", help="regenerate the simulated sample board images")
     samples.add_argument("--out", default="data/sample_boards/intrinsics")

@@ -47,6 +47,7 @@ class HandEyeRun:
     inputs: dict = field(default_factory=dict)
     refinement: object = None
     pixel_sigma_px: float | None = None
+    options: RefinementOptions = RefinementOptions()
 
 
 def _pair(robot, other_names, poses_path, what):
@@ -141,5 +142,5 @@ def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_p
         setup, names, refinement.X, refinement.Y, refinement.sigma_translation_m, refinement.sigma_rotation_rad,
         methods, sub(active), dict(zip(sub(active), sub([robot[n] for n in active]))), dict(zip(sub(active), C_used)),
         per_view, excluded, not_found, turned, warnings, board, camera, inputs, refinement,
-        options.pixel_sigma_px or camera.rms_px,
+        options.pixel_sigma_px or camera.rms_px, options,
     )

@@ -1,0 +1,60 @@
+"""The PNG report beside handeye.yaml: per-view residuals and the camera poses drawn relative to the board."""
+
+from __future__ import annotations
+
+import io
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from calib.files import atomic_write_bytes  # noqa: E402
+from calib.transforms import invert  # noqa: E402
+
+
+def _residual_panel(ax, run):
+    names = list(run.per_view_rms_px) or run.used
+    values = [run.per_view_rms_px.get(n, 0.0) for n in names]
+    ax.bar(range(len(names)), values, color="tab:blue")
+    ax.set_xticks(range(len(names)), names, rotation=70, fontsize=7)
+    ax.set_ylabel("RMS reprojection through the chain (px)")
+    excluded = ", ".join(e["image"] for e in run.excluded) or "none"
+    ax.set_title(f"Per-view residual after refinement (excluded: {excluded})", fontsize=9)
+
+
+def _pose_panel(ax, run):
+    board = run.board
+    if board is not None:
+        w = (board.cols - 1) * board.square_size_m
+        h = (board.rows - 1) * board.square_size_m
+        ax.plot([0, w, w, 0, 0], [0, 0, h, h, 0], [0, 0, 0, 0, 0], color="k")
+    axis_length = 0.05
+    for name in run.used:
+        T_board_cam = invert(run.camera_poses[name])
+        origin = T_board_cam[:3, 3]
+        for column, colour in enumerate(("r", "g", "b")):
+            tip = origin + axis_length * T_board_cam[:3, column]
+            ax.plot(*zip(origin, tip), color=colour, linewidth=1)
+        ax.text(*origin, name.rsplit(".", 1)[0], fontsize=6)
+    ax.set_xlabel("board x (m)")
+    ax.set_ylabel("board y (m)")
+    ax.set_zlabel("board z (m)")
+    ax.set_title("Camera poses in the board frame (x red, y green, optical axis blue)", fontsize=9)
+
+
+def write_handeye_report(path, run) -> None:
+    """Render the report to a PNG file (written atomically)."""
+    figure = plt.figure(figsize=(14, 6))
+    _residual_panel(figure.add_subplot(1, 2, 1), run)
+    _pose_panel(figure.add_subplot(1, 2, 2, projection="3d"), run)
+    sigma_mm = np.linalg.norm(run.sigma_translation_m) * 1000
+    sigma_deg = np.degrees(np.linalg.norm(run.sigma_rotation_rad))
+    figure.suptitle(f"{run.names.x} ({run.setup}): 1-sigma {sigma_mm:.3f} mm / {sigma_deg:.4f} deg, "
+                    f"{len(run.used)} views")
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=90)
+    plt.close(figure)
+    atomic_write_bytes(path, buffer.getvalue())
