@@ -151,10 +151,14 @@ def cmd_handeye(args) -> int:
 
 
 def cmd_sample_boards(args) -> int:
+    from pathlib import Path
+
+    from sim.handeye_cell import generate_handeye_samples
     from sim.sample_intrinsics import generate_intrinsics_samples
 
-    truth = generate_intrinsics_samples(args.out, seed=args.seed)
-    print(f"wrote {truth.parent} (ground truth: {truth})")
+    for truth in (generate_intrinsics_samples(Path(args.out) / "intrinsics", seed=args.seed),
+                  generate_handeye_samples(Path(args.out) / "handeye", seed=args.seed + 1)):
+        print(f"wrote {truth.parent} (ground truth: {truth.name})")
     return 0
 
 
@@ -197,7 +201,7 @@ def build_calib_parser() -> argparse.ArgumentParser:
     he.add_argument("--poses", required=True, help="robot flange poses (YAML), paired with images by name")
     he.add_argument("--images", help="folder or glob of board images")
     he.add_argument("--camera-poses", help="board poses T_cam_board from another detector, instead of --images")
-    he.add_argument("--intrinsics", required=True, help="camera.yaml")
+    he.add_argument("--intrinsics", help="camera.yaml (required with --images)")
     _add_board_options(he)
     he.add_argument("--setup", choices=["eye-in-hand", "eye-to-hand"], default="eye-in-hand")
     he.add_argument("--out", default="handeye.yaml")
@@ -212,7 +216,7 @@ def build_calib_parser() -> argparse.ArgumentParser:
     he.set_defaults(func=cmd_handeye)
 
     samples = commands.add_parser("sample-boards", help="regenerate the simulated sample board images")
-    samples.add_argument("--out", default="data/sample_boards/intrinsics")
+    samples.add_argument("--out", default="data/sample_boards", help="root of the sample sets")
     samples.add_argument("--seed", type=int, default=20261213)
     samples.set_defaults(func=cmd_sample_boards)
 

@@ -26,6 +26,7 @@ class PinholeCamera:
     height_px: int
 
     def __post_init__(self):
+        """Store K and dist as float64 arrays and reject wrong shapes."""
         K = np.asarray(self.K, dtype=np.float64)
         dist = np.asarray(self.dist, dtype=np.float64).ravel()
         if K.shape != (3, 3):
@@ -50,8 +51,19 @@ class PinholeCamera:
         u = np.asarray(u_px, dtype=np.float64)
         v = np.asarray(v_px, dtype=np.float64)
         pixels = np.stack([u.ravel(), v.ravel()], axis=-1).reshape(-1, 1, 2)
-        normalised = cv2.undistortPoints(pixels, self.K, self.dist, criteria=_UNDISTORT_CRITERIA).reshape(-1, 2)
+        normalised = _undistort_points(pixels, self.K, self.dist).reshape(-1, 2)
         return normalised[:, 0].reshape(u.shape), normalised[:, 1].reshape(u.shape)
+
+
+def _undistort_points(pixels: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Distorted pixels (N x 1 x 2) to normalised undistorted coordinates, iterated to _UNDISTORT_CRITERIA.
+
+    OpenCV 4 takes the criteria through undistortPointsIter; OpenCV 5 dropped it for a criteria argument of
+    undistortPoints.
+    """
+    if hasattr(cv2, "undistortPointsIter"):
+        return cv2.undistortPointsIter(pixels, K, dist, None, None, _UNDISTORT_CRITERIA)
+    return cv2.undistortPoints(pixels, K, dist, criteria=_UNDISTORT_CRITERIA)
 
 
 def d435i_color_camera() -> PinholeCamera:

@@ -23,7 +23,7 @@ from sim.camera_model import d435i_color_camera
 from sim.ur5_kinematics import ur5_forward_kinematics, ur5_numeric_ik
 
 DEFAULT_OUT_DIR = Path(__file__).resolve().parent.parent / "data" / "sample_boards" / "handeye"
-DEFAULT_SEED = 31
+DEFAULT_SEED = 20261214
 # The camera on its bracket: 6 cm beside and 4.5 cm ahead of the flange, looking along the tool axis.
 T_EE_CAM_TRUE = from_ur_pose([0.032, -0.061, 0.045, 0.03, -0.02, np.pi / 2 + 0.01])
 # The board flat on the table in front of the robot, its z axis pointing down into the table.
@@ -33,6 +33,8 @@ T_BASE_BOARD_TRUE = make_transform(
 ROBOT_NOISE_M = 1e-4
 ROBOT_NOISE_RAD = np.radians(0.01)
 IMAGE_MARGIN_PX = 12.0
+# Sensor noise of the hand-eye views (grey levels): enough for the ~0.2 px corner noise of a real D435i colour stream.
+HANDEYE_IMAGE_NOISE_DN = 10.0
 IK_SEEDS = ([0.0, -1.6, 1.6, -1.6, -1.57, 0.0], [0.5, -1.2, 1.3, -1.8, -1.57, 0.5], [-0.5, -1.9, 1.9, -1.5, -1.57, -0.5])
 
 
@@ -130,7 +132,7 @@ def render_cell_views(views, out_dir, rng, image_subdir="images", T_ee_cam=T_EE_
     entries = []
     for index, view in enumerate(views):
         rendered = render_board_view(camera, board, view.T_cam_board, rng, supersample=6,
-                                     blur_sigma_px=float(rng.uniform(0.4, 0.7)), noise_sigma_dn=1.5)
+                                     blur_sigma_px=float(rng.uniform(0.8, 1.2)), noise_sigma_dn=HANDEYE_IMAGE_NOISE_DN)
         ok, png = cv2.imencode(".png", rendered.image)
         atomic_write_bytes(out_dir / image_subdir / f"{view.name}.png", png.tobytes())
         entries.append(pose_entry(f"{view.name}.png", view.T_base_ee_recorded, forms[index % len(forms)]))

@@ -1,16 +1,14 @@
 """Generate a synthetic intrinsics-calibration image set with exact ground truth.
 
 The set mimics what a careful operator records with the cell's D435i colour camera and the default board: views
-at 0.3-0.6 m, tilted up to 45 degrees about varied axes, placed so that together they cover the image centre,
-edges and corners, every corner at least 15 px inside the image. Everything is drawn from one seed, so the same
-seed gives byte-identical files.
-
-Run `python -m sim.sample_intrinsics [--out DIR] [--seed N] [--views N]`.
+at 0.3-0.6 m, tilted 20-45 degrees from facing the camera about varied axes (at most 50 degrees from the optical
+axis), placed so that together they cover the image centre, edges and corners, every corner at least 15 px inside
+the image. Everything is drawn from one seed, so the same seed gives byte-identical files. `calib sample-boards`
+regenerates the embedded set.
 """
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import cv2
@@ -29,7 +27,7 @@ EDGE_MARGIN_PX = 15.0  # every corner of every view at least this far inside the
 PLACEMENT_MARGIN_PX = 16.0  # where the placement aims, a little inside EDGE_MARGIN_PX
 DISTANCE_RANGE_M = (0.30, 0.60)  # depth of the board centre
 TILT_RANGE_RAD = (np.radians(20.0), np.radians(45.0))  # board normal away from the line of sight
-MAX_TILT_FROM_AXIS_RAD = np.radians(45.0)  # and at most this far from the optical axis
+MAX_TILT_FROM_AXIS_RAD = np.radians(50.0)  # and at most this far from the optical axis
 MAX_ROLL_RAD = np.radians(35.0)  # board rotation about its normal
 ANCHOR_JITTER = 0.25  # random shift of a middle placement anchor, as a fraction of the free image span
 CORNER_REACH_PX = 20.0  # a view anchored at an image corner puts a board corner this close to it
@@ -99,7 +97,9 @@ def _placement_anchors(views: int, rng: np.random.Generator) -> np.ndarray:
     return np.where(anchors == 0.5, anchors + jitter, anchors)
 
 
-def _draw_pose(camera: PinholeCamera, board: Checkerboard, anchor: np.ndarray, rng: np.random.Generator):
+def _draw_pose(
+    camera: PinholeCamera, board: Checkerboard, anchor: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
     """Draw a board pose T_cam_board (4x4, metres) whose corner grid sits at `anchor` in the image.
 
     Depth, tilt (angle and direction) and roll are random. The board is turned to face the camera along the line
@@ -130,21 +130,32 @@ def _draw_pose(camera: PinholeCamera, board: Checkerboard, anchor: np.ndarray, r
     raise RuntimeError(f"no acceptable board pose found in {MAX_POSE_DRAWS} draws")
 
 
-def _board_rotation(centre_cam_m, tilt_rad: float, tilt_direction_rad: float, roll_rad: float) -> np.ndarray:
+def _board_rotation(
+    centre_cam_m: np.ndarray, tilt_rad: float, tilt_direction_rad: float, roll_rad: float
+) -> np.ndarray:
     """R_cam_board for a board whose centre is at `centre_cam_m` (camera frame, metres): its normal (board z, into
     the board) along the line of sight, rolled by `roll_rad` about that normal, then tilted by `tilt_rad` about the
     axis across the line of sight at angle `tilt_direction_rad` (radians)."""
     sight = centre_cam_m / np.linalg.norm(centre_cam_m)
-    turn_axis = np.cross([0.0, 0.0, 1.0], sight)
-    turn_rad = np.arctan2(np.linalg.norm(turn_axis), sight[2])
-    face = Rotation.from_rotvec(turn_axis / np.linalg.norm(turn_axis) * turn_rad if turn_rad > 0 else np.zeros(3))
+    turn_axis = np.cross([0.0, 0.0, 1.0], sight)  # length sin(turn)
+    sin_turn = np.linalg.norm(turn_axis)
+    turn_rad = np.arctan2(sin_turn, sight[2])
+    face = Rotation.from_rotvec(turn_axis * (turn_rad / sin_turn) if sin_turn > 0 else np.zeros(3))
     tilt_axis = face.apply([np.cos(tilt_direction_rad), np.sin(tilt_direction_rad), 0.0])
     tilt = Rotation.from_rotvec(tilt_rad * tilt_axis)
     roll = Rotation.from_rotvec([0.0, 0.0, roll_rad])
     return (tilt * face * roll).as_matrix()
 
 
-def _slide_to_anchor(camera, board, R_cam_board, centre_cam_m, board_centre_m, anchor, iterations: int = 8):
+def _slide_to_anchor(
+    camera: PinholeCamera,
+    board: Checkerboard,
+    R_cam_board: np.ndarray,
+    centre_cam_m: np.ndarray,
+    board_centre_m: np.ndarray,
+    anchor: np.ndarray,
+    iterations: int = 8,
+) -> np.ndarray | None:
     """Shift the board centre (camera frame, metres) at constant depth so the projected corners' bounding box
     sits at `anchor` within the image inset by PLACEMENT_MARGIN_PX. Returns T_cam_board, or None when the board
     is larger than the free image area."""
@@ -177,17 +188,3 @@ def _corners_inside(camera: PinholeCamera, board: Checkerboard, T_cam_board: np.
         return True
     image_corner_px = EDGE_MARGIN_PX + anchor * (high_px - EDGE_MARGIN_PX)
     return bool(np.linalg.norm(corners_px - image_corner_px, axis=1).min() <= CORNER_REACH_PX)
-
-
-def main(argv=None) -> None:
-    """Command-line entry: generate the sample set and print the ground-truth path."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT_DIR, help="output folder")
-    parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
-    parser.add_argument("--views", type=int, default=24)
-    args = parser.parse_args(argv)
-    print(generate_intrinsics_samples(args.out, args.seed, args.views))
-
-
-if __name__ == "__main__":
-    main()

@@ -42,3 +42,6 @@ def assert_clean_input_error(proc: subprocess.CompletedProcess, *fragments: str)
     for fragment in fragments:
         assert fragment in lines[0], (fragment, lines[0])
     return lines[0]
+
+
+pytest_plugins = ["handeye_fixtures"]

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 
 from calib.handeye.chain import consistency
-from calib.transforms import make_transform
+from calib.transforms import make_transform, orthonormality_error
 
 
 METHODS = {
@@ -37,8 +37,8 @@ def compare_methods(A_list, C_list) -> dict:
         except cv2.error:
             table[name] = None
             continue
-        if not np.all(np.isfinite(X)):
-            table[name] = None
+        if not np.all(np.isfinite(X)) or orthonormality_error(X[:3, :3]) > 1e-6:
+            table[name] = None  # some methods return a reflection on inconsistent data
             continue
         table[name] = {"X": X, "consistency": consistency(A_list, X, C_list)}
     return table

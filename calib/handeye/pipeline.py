@@ -85,9 +85,11 @@ def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_p
     """Solve the hand-eye chain (see `calib.handeye.chain`) from a pose file and board images or board poses."""
     if (images is None) == (camera_poses_path is None):
         raise InputError("give exactly one of --images DIR or --camera-poses FILE")
-    camera = read_camera_file(camera_path)
+    if images is not None and camera_path is None:
+        raise InputError("--images needs --intrinsics camera.yaml")
+    camera = read_camera_file(camera_path) if camera_path is not None else None
     robot = read_robot_poses(poses_path)
-    inputs = {"poses": sha256_file(poses_path), "intrinsics": camera.source_sha256}
+    inputs = {"poses": sha256_file(poses_path), "intrinsics": camera.source_sha256 if camera else None}
     robot_side(np.eye(4), setup)  # rejects an unknown set-up before any work
     names = CHAIN_NAMES[setup]
     excluded, not_found, turned = [], [], []
@@ -142,5 +144,5 @@ def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_p
         setup, names, refinement.X, refinement.Y, refinement.sigma_translation_m, refinement.sigma_rotation_rad,
         methods, sub(active), dict(zip(sub(active), sub([robot[n] for n in active]))), dict(zip(sub(active), C_used)),
         per_view, excluded, not_found, turned, warnings, board, camera, inputs, refinement,
-        options.pixel_sigma_px or camera.rms_px, options,
+        options.pixel_sigma_px or (camera.rms_px if camera else None), options,
     )

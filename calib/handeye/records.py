@@ -65,7 +65,7 @@ def handeye_mapping(run, camera_path, camera_poses_only=False) -> dict:
         "half_turned_views": run.turned,
         "warnings": run.warnings,
         "board": run.board.describe() if run.board is not None else None,
-        "intrinsics": {"file": str(Path(camera_path).name), "sha256": run.inputs["intrinsics"]},
+        "intrinsics": {"file": str(Path(camera_path).name), "sha256": run.inputs["intrinsics"]} if camera_path else None,
         "inputs_sha256": run.inputs,
     }
 

@@ -1,0 +1,105 @@
+"""Monte Carlo accuracy of the hand-eye solvers on the simulated cell.
+
+Each trial draws 15 reachable stations of the UR5 cell (sim.handeye_cell), projects the board corners through the
+true chain with the D435i model, adds Gaussian pixel noise (0.3 px per coordinate) and robot pose noise (0.1 mm and
+0.01 deg per axis, on the recorded flange poses), then solves with the five OpenCV closed-form methods and with our
+gtsam refinement (started from Tsai). It prints median and 95th-percentile errors of T_ee_cam against the truth, and
+the refinement's run time.
+
+Run: .venv/bin/python bench/handeye_accuracy.py [--trials 30] [--views 15]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from calib.boards import DEFAULT_BOARD_FILE, load_board  # noqa: E402
+from calib.camera_file import CameraModel  # noqa: E402
+from calib.handeye.board_poses import estimate_board_pose  # noqa: E402
+from calib.handeye.closed_form import METHODS, board_from_x, compare_methods  # noqa: E402
+from calib.handeye.refine import RefinementOptions, refine_chain  # noqa: E402
+from calib.transforms import transform_distance  # noqa: E402
+from calib.views import ObservedView  # noqa: E402
+from sim.camera_model import d435i_color_camera  # noqa: E402
+from sim.handeye_cell import T_EE_CAM_TRUE, draw_cell_views, perturb_pose  # noqa: E402
+
+
+def simulate_trial(rng, views, pixel_sigma, robot_sigma_m, robot_sigma_rad):
+    """Corner detections and recorded robot poses for one trial (no rendering: exact projections plus noise)."""
+    sim_camera = d435i_color_camera()
+    board = load_board(DEFAULT_BOARD_FILE)
+    stations = draw_cell_views(views, rng)
+    observed, robot = [], []
+    for station in stations:
+        corners_cam = board.object_points() @ station.T_cam_board[:3, :3].T + station.T_cam_board[:3, 3]
+        pixels = sim_camera.project(corners_cam) + rng.normal(0, pixel_sigma, (board.corner_count, 2))
+        observed.append(ObservedView(station.name, pixels, board.object_points()))
+        robot.append(perturb_pose(station.T_base_ee_true, rng, robot_sigma_m, robot_sigma_rad))
+    camera = CameraModel(sim_camera.K, sim_camera.dist, (sim_camera.width_px, sim_camera.height_px), "plumb_bob",
+                         pixel_sigma * np.sqrt(2))
+    return observed, robot, camera
+
+
+def run_trial(rng, args):
+    observed, A, camera = simulate_trial(rng, args.views, args.pixel_sigma, args.robot_sigma_mm / 1000,
+                                         np.radians(args.robot_sigma_deg))
+    C = [estimate_board_pose(v, camera).T_cam_board for v in observed]
+    errors = {}
+    table = compare_methods(A, C)
+    for name, entry in table.items():
+        errors[name] = transform_distance(entry["X"], T_EE_CAM_TRUE) if entry else (np.nan, np.nan)
+    X0 = table["TSAI"]["X"]
+    options = RefinementOptions(robot_sigma_m=args.robot_sigma_mm / 1000, robot_sigma_rad=np.radians(args.robot_sigma_deg),
+                                pixel_sigma_px=args.pixel_sigma)
+    start = time.perf_counter()
+    refined = refine_chain(observed, A, X0, board_from_x(A, X0, C), camera, options)
+    elapsed = time.perf_counter() - start
+    errors["gtsam refined"] = transform_distance(refined.X, T_EE_CAM_TRUE)
+    return errors, elapsed
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--trials", type=int, default=30)
+    parser.add_argument("--views", type=int, default=15)
+    parser.add_argument("--pixel-sigma", type=float, default=0.3, help="px per coordinate")
+    parser.add_argument("--robot-sigma-mm", type=float, default=0.1)
+    parser.add_argument("--robot-sigma-deg", type=float, default=0.01)
+    parser.add_argument("--seed", type=int, default=7)
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    names = list(METHODS) + ["gtsam refined"]
+    translation = {n: [] for n in names}
+    rotation = {n: [] for n in names}
+    times = []
+    for _ in range(args.trials):
+        errors, elapsed = run_trial(rng, args)
+        times.append(elapsed)
+        for name in names:
+            translation[name].append(errors[name][0] * 1000)
+            rotation[name].append(np.degrees(errors[name][1]))
+    print(f"{args.trials} trials, {args.views} views, pixel noise {args.pixel_sigma} px, robot noise "
+          f"{args.robot_sigma_mm} mm / {args.robot_sigma_deg} deg")
+    print(f"{'method':16}{'t median mm':>12}{'t p95 mm':>10}{'R median deg':>14}{'R p95 deg':>11}")
+    for name in names:
+        t, r = np.array(translation[name]), np.array(rotation[name])
+        print(f"{name:16}{np.nanmedian(t):12.4f}{np.nanpercentile(t, 95):10.4f}{np.nanmedian(r):14.5f}"
+              f"{np.nanpercentile(r, 95):11.5f}")
+    best_t = min(np.nanmedian(translation[n]) for n in METHODS)
+    best_r = min(np.nanmedian(rotation[n]) for n in METHODS)
+    ours_t, ours_r = np.median(translation["gtsam refined"]), np.median(rotation["gtsam refined"])
+    print(f"refined / best closed form, median: translation {ours_t / best_t:.2f}, rotation {ours_r / best_r:.2f} "
+          f"(goal <= 0.5)")
+    print(f"refinement time: median {np.median(times):.3f} s, max {np.max(times):.3f} s for {args.views} views")
+
+
+if __name__ == "__main__":
+    main()
