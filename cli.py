@@ -165,13 +165,22 @@ def cmd_sample_boards(args) -> int:
 def cmd_demo(args) -> int:
     from calib.boards import DEFAULT_BOARD_FILE
 
-    sample_dir = DEFAULT_BOARD_FILE.parent / "intrinsics"
-    out_dir = args.out
-    print(f"== calib intrinsics on the sample boards ({sample_dir})")
-    intrinsics_args = build_calib_parser().parse_args(
-        ["intrinsics", "--images", str(sample_dir), "--out", f"{out_dir}/camera.yaml"]
-    )
-    return cmd_intrinsics(intrinsics_args)
+    samples = DEFAULT_BOARD_FILE.parent
+    out = args.out
+    steps = [
+        ("calib intrinsics on the sample boards",
+         ["intrinsics", "--images", f"{samples}/intrinsics", "--out", f"{out}/camera.yaml"]),
+        ("calib handeye on the simulated cell",
+         ["handeye", "--poses", f"{samples}/handeye/poses.yaml", "--images", f"{samples}/handeye/images",
+          "--intrinsics", f"{out}/camera.yaml", "--out", f"{out}/handeye.yaml"]),
+    ]
+    for title, argv in steps:
+        print(f"\n== {title}: calib {' '.join(argv)}")
+        step = build_calib_parser().parse_args(argv)
+        code = step.func(step)
+        if code != 0:
+            return code
+    return 0
 
 
 def build_calib_parser() -> argparse.ArgumentParser:

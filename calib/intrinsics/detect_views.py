@@ -7,9 +7,10 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
+
 from calib.errors import InputError
-from calib.files import sha256_file
-from calib.intrinsics.image_set import read_gray
+from calib.intrinsics.image_set import read_gray_with_hash
 from calib.views import ObservedView
 
 
@@ -39,7 +40,7 @@ class DetectionRun:
 
 
 def _detect_one(path: Path, board, detector: str) -> ImageOutcome:
-    gray = read_gray(path)
+    gray, digest = read_gray_with_hash(path)
     detection = board.detect(gray, detector)
     size = (int(gray.shape[1]), int(gray.shape[0]))
     if detection is None:
@@ -49,7 +50,7 @@ def _detect_one(path: Path, board, detector: str) -> ImageOutcome:
         image_points_px=detection.image_points_px,
         object_points_m=detection.object_points_m,
         method=detection.method,
-        source_sha256=sha256_file(path),
+        source_sha256=digest,
     )
     return ImageOutcome(path, size, view)
 
@@ -64,11 +65,16 @@ def detect_board_in_images(paths, board, detector="classic", jobs=None, on_image
     paths = [Path(p) for p in paths]
     jobs = jobs or os.cpu_count() or 1
     outcomes: list[ImageOutcome] = []
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        for outcome in pool.map(lambda p: _detect_one(p, board, detector), paths):
-            if on_image_done is not None:
-                on_image_done(outcome)
-            outcomes.append(outcome)
+    opencv_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)  # one image per core; OpenCV's own threads would only compete with ours
+    try:
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            for outcome in pool.map(lambda p: _detect_one(p, board, detector), paths):
+                if on_image_done is not None:
+                    on_image_done(outcome)
+                outcomes.append(outcome)
+    finally:
+        cv2.setNumThreads(opencv_threads)
     first = outcomes[0]
     for outcome in outcomes[1:]:
         if outcome.size_px != first.size_px:

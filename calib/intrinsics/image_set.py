@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import glob
+import hashlib
 from pathlib import Path
 
 import cv2
@@ -36,12 +37,19 @@ def list_images(spec) -> list[Path]:
     raise InputError("folder not found", path)
 
 
-def read_gray(path) -> np.ndarray:
-    """Read an image file as grey uint8; a missing, unreadable or corrupt file raises InputError."""
-    data = np.fromfile(str(path), dtype=np.uint8) if Path(path).is_file() else None
-    if data is None:
-        raise InputError("image not found", path)
-    image = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None
+def read_gray_with_hash(path) -> tuple[np.ndarray, str]:
+    """Read an image file as grey uint8 and return it with the sha256 of the file's bytes (read once).
+
+    A missing, unreadable or corrupt file raises InputError.
+    """
+    try:
+        data = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise InputError("image not found", path) from None
+    except OSError as exc:
+        raise InputError(f"cannot read image: {exc.strerror}", path) from None
+    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_GRAYSCALE) if data else None
     if image is None:
         raise InputError("unreadable or corrupt image", path)
-    return image
+    return image, hashlib.sha256(data).hexdigest()
+
