@@ -63,7 +63,8 @@ def run_trial(rng, args):
     refined = refine_chain(observed, A, X0, board_from_x(A, X0, C), camera, options)
     elapsed = time.perf_counter() - start
     errors["gtsam refined"] = transform_distance(refined.X, T_EE_CAM_TRUE)
-    return errors, elapsed
+    predicted = (np.linalg.norm(refined.sigma_translation_m), np.linalg.norm(refined.sigma_rotation_rad))
+    return errors, elapsed, predicted
 
 
 def main():
@@ -79,10 +80,11 @@ def main():
     names = list(METHODS) + ["gtsam refined"]
     translation = {n: [] for n in names}
     rotation = {n: [] for n in names}
-    times = []
+    times, predicted = [], []
     for _ in range(args.trials):
-        errors, elapsed = run_trial(rng, args)
+        errors, elapsed, sigma_norms = run_trial(rng, args)
         times.append(elapsed)
+        predicted.append(sigma_norms)
         for name in names:
             translation[name].append(errors[name][0] * 1000)
             rotation[name].append(np.degrees(errors[name][1]))
@@ -98,6 +100,10 @@ def main():
     ours_t, ours_r = np.median(translation["gtsam refined"]), np.median(rotation["gtsam refined"])
     print(f"refined / best closed form, median: translation {ours_t / best_t:.2f}, rotation {ours_r / best_r:.2f} "
           f"(goal <= 0.5)")
+    # The norm of a 3-D Gaussian error has a median of about 0.89 x the root of the summed variances.
+    predicted = np.median(np.array(predicted), axis=0) * 0.89
+    print(f"refinement's own predicted median error (marginal covariance, an information bound for this geometry): "
+          f"{predicted[0] * 1000:.4f} mm, {np.degrees(predicted[1]):.5f} deg")
     print(f"refinement time: median {np.median(times):.3f} s, max {np.max(times):.3f} s for {args.views} views")
 
 

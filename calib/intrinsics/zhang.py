@@ -93,7 +93,7 @@ class ZhangResult:
 def _solve(views, image_size_px, options):
     object_points = [v.object_points_m.astype(np.float32) for v in views]
     image_points = [v.image_points_px.astype(np.float32).reshape(-1, 1, 2) for v in views]
-    criteria = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 30, 1e-10)
+    criteria = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 30, 1e-7)
     try:
         rms, K, dist, rvecs, tvecs, std_intr, _std_extr, per_view = cv2.calibrateCameraExtended(
             object_points, image_points, tuple(image_size_px), None, None, flags=options.flags(), criteria=criteria
