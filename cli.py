@@ -255,5 +255,34 @@ def main(argv=None) -> int:
     return _run(build_calib_parser(), argv)
 
 
+# ---- grasp: one registration function per area, each adding its own subcommands ----
+
+
+def add_perception_commands(commands) -> None:
+    """`grasp complete`, `grasp eval-depth`, ... (transparent-tube perception)."""
+
+
+def add_robot_commands(commands) -> None:
+    """`grasp emulate-ur`, `grasp emulate-pgi`, `grasp robot ...`, `grasp gripper ...` (robot layer)."""
+
+
+def add_motion_commands(commands) -> None:
+    """`grasp plan` (kinematics and motion)."""
+
+
+def build_grasp_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="grasp", description="Transparent-tube perception, robot and motion")
+    commands = parser.add_subparsers(dest="command", required=True)
+    add_perception_commands(commands)
+    add_robot_commands(commands)
+    add_motion_commands(commands)
+    return parser
+
+
+def grasp_main(argv=None) -> int:
+    """Entry point of the `grasp` console script."""
+    return _run(build_grasp_parser(), argv)
+
+
 if __name__ == "__main__":
     sys.exit(main())
