@@ -150,15 +150,74 @@ def cmd_handeye(args) -> int:
     return 0
 
 
+def _print_verification(run, kind) -> None:
+    result = run.result
+    print(f"{'image':16}{'RMS px':>9}{'max px':>9}{'RMS mm':>9}{'max mm':>9}")
+    for view in result.views:
+        print(f"{view.name:16}{view.rms_px:9.3f}{view.max_px:9.3f}{view.rms_m * 1000:9.3f}{view.max_m * 1000:9.3f}")
+    for name in run.not_found:
+        print(f"{name:16} board not found, skipped")
+    print(f"{'all':16}{result.rms_px:9.3f}{result.max_px:9.3f}{result.rms_m * 1000:9.3f}{result.max_m * 1000:9.3f}")
+    camera, board = result.camera_change, result.board_change
+    print(f"camera on the flange: moved {camera.translation_m * 1000:.2f} mm (+-{camera.translation_se_m * 1000:.2f})"
+          f" / {np.degrees(camera.rotation_rad):.3f} deg (+-{np.degrees(camera.rotation_se_rad):.3f})")
+    print(f"board on the table:   moved {board.translation_m * 1000:.2f} mm (+-{board.translation_se_m * 1000:.2f})"
+          f" / {np.degrees(board.rotation_rad):.3f} deg (+-{np.degrees(board.rotation_se_rad):.3f})")
+    if result.focal_change_relative is not None:
+        print(f"focal length: {result.focal_change_relative * 100:+.3f} % (+-{result.focal_change_se * 100:.3f})")
+    for failure in result.failures:
+        print(f"  fail: {failure}")
+    print(f"{kind} {'PASS' if result.passed else 'FAIL'}: {result.diagnosis}")
+    print(f"wrote {run.record_path} (log: {run.log_path})")
+
+
+def cmd_verify(args) -> int:
+    from calib.boards import resolve_board
+    from calib.validation.pipeline import run_verification
+
+    board = resolve_board(args.board, args.pattern, args.square) if (args.board or args.pattern) else None
+    run = run_verification(args.command, args.intrinsics, args.handeye, args.poses, args.images, board, args.out,
+                           detector=args.detector)
+    if args.json:
+        print(json.dumps(run.record, indent=2))
+    else:
+        _print_verification(run, args.command)
+    return 0 if run.result.passed else 1
+
+
+def cmd_status(args) -> int:
+    from calib.camera_file import read_camera_file
+    from calib.handeye.handeye_file import read_handeye_file
+    from calib.validation.gate import GateRefused, require_verified
+    from calib.validation.record import default_record_path
+
+    camera = read_camera_file(args.intrinsics)
+    handeye = read_handeye_file(args.handeye)
+    record_path = args.record or default_record_path(args.handeye)
+    print(f"intrinsics: {args.intrinsics} (sha256 {camera.source_sha256[:12]}, RMS {camera.rms_px or float('nan'):.3f} px)")
+    print(f"hand-eye:   {args.handeye} (sha256 {handeye.sha256[:12]}, {handeye.setup})")
+    print(f"record:     {record_path}")
+    try:
+        chain = require_verified(args.intrinsics, args.handeye, record_path, args.max_age_h * 3600)
+    except GateRefused as refusal:
+        print(f"state:      NOT VERIFIED ({refusal.code}): {refusal}")
+        return 2 if refusal.code in ("malformed", "edited") else 1
+    print(f"state:      verified at {chain.verified_at.isoformat()} by calib {chain.record['kind']} on "
+          f"{chain.record['host']}; expires {chain.expires_at.isoformat()}")
+    return 0
+
+
 def cmd_sample_boards(args) -> int:
     from pathlib import Path
 
     from sim.handeye_cell import generate_handeye_samples
     from sim.sample_intrinsics import generate_intrinsics_samples
+    from sim.validation_sets import generate_validation_sets
 
     for truth in (generate_intrinsics_samples(Path(args.out) / "intrinsics", seed=args.seed),
                   generate_handeye_samples(Path(args.out) / "handeye", seed=args.seed + 1)):
         print(f"wrote {truth.parent} (ground truth: {truth.name})")
+    print(f"wrote {generate_validation_sets(Path(args.out) / 'validation', seed=args.seed + 2)}")
     return 0
 
 
@@ -173,6 +232,10 @@ def cmd_demo(args) -> int:
         ("calib handeye on the simulated cell",
          ["handeye", "--poses", f"{samples}/handeye/poses.yaml", "--images", f"{samples}/handeye/images",
           "--intrinsics", f"{out}/camera.yaml", "--out", f"{out}/handeye.yaml"]),
+        ("calib validate on fresh check views",
+         ["validate", "--intrinsics", f"{out}/camera.yaml", "--handeye", f"{out}/handeye.yaml",
+          "--poses", f"{samples}/validation/ok/poses.yaml", "--images", f"{samples}/validation/ok/images"]),
+        ("calib status", ["status", "--intrinsics", f"{out}/camera.yaml", "--handeye", f"{out}/handeye.yaml"]),
     ]
     for title, argv in steps:
         print(f"\n== {title}: calib {' '.join(argv)}")
@@ -223,6 +286,26 @@ def build_calib_parser() -> argparse.ArgumentParser:
     he.add_argument("--detector", choices=DETECTORS, default="classic")
     he.add_argument("--json", action="store_true")
     he.set_defaults(func=cmd_handeye)
+
+    for name, text in (("validate", "verify a calibration against fresh views through the whole chain"),
+                       ("drift", "the pre-shift drift check on a short set of check views, with a diagnosis")):
+        check = commands.add_parser(name, help=text)
+        check.add_argument("--intrinsics", required=True, help="camera.yaml")
+        check.add_argument("--handeye", required=True, help="handeye.yaml")
+        check.add_argument("--poses", required=True, help="flange poses of the fresh views (same schema as handeye)")
+        check.add_argument("--images", required=True, help="folder or glob of the fresh views")
+        _add_board_options(check)
+        check.add_argument("--out", help="verification record (default: verification.yaml beside handeye.yaml)")
+        check.add_argument("--detector", choices=DETECTORS, default="classic")
+        check.add_argument("--json", action="store_true", help="print the record as JSON")
+        check.set_defaults(func=cmd_verify)
+
+    status = commands.add_parser("status", help="calibration files, their verification state and its expiry")
+    status.add_argument("--intrinsics", required=True)
+    status.add_argument("--handeye", required=True)
+    status.add_argument("--record", help="verification record (default: beside handeye.yaml)")
+    status.add_argument("--max-age-h", type=float, default=12.0, help="shift length in hours (default 12)")
+    status.set_defaults(func=cmd_status)
 
     samples = commands.add_parser("sample-boards", help="regenerate the simulated sample board images")
     samples.add_argument("--out", default="data/sample_boards", help="root of the sample sets")

@@ -123,7 +123,7 @@ def pose_entry(name, T_base_ee, form) -> dict:
             "quaternion": [round(float(v), 12) for v in quaternion_xyzw(T_base_ee)]}
 
 
-def render_cell_views(views, out_dir, rng, image_subdir="images", T_ee_cam=T_EE_CAM_TRUE, camera=None):
+def render_cell_views(views, out_dir, rng, image_subdir="images", camera=None):
     """Render each station's image to out_dir/image_subdir/NAME.png and write poses.yaml (mixing the pose forms)."""
     camera = camera or d435i_color_camera()
     board = load_board(DEFAULT_BOARD_FILE)

@@ -11,16 +11,15 @@ from calib.errors import InputError
 from calib.files import sha256_file
 from calib.handeye import robust
 from calib.handeye.board_poses import (
-    choose_consistent_orders, estimate_board_pose, half_turn_transform, make_right_handed, turn_view,
+    choose_consistent_orders, estimate_board_pose, half_turn_transform, turn_view,
 )
 from calib.handeye.chain import CHAIN_NAMES, robot_side
 from calib.handeye.closed_form import board_from_x, compare_methods
+from calib.handeye.inputs import board_views_for_camera, pair_by_name
 from calib.handeye.motion_quality import assess_motion
 from calib.handeye.pose_file import read_camera_poses, read_robot_poses
 from calib.handeye.refine import RefinementOptions, refine_chain
 from calib.handeye.refine_poses import refine_chain_from_poses
-from calib.intrinsics.detect_views import detect_board_in_images
-from calib.intrinsics.image_set import list_images
 
 
 @dataclass
@@ -50,29 +49,6 @@ class HandEyeRun:
     options: RefinementOptions = RefinementOptions()
 
 
-def _pair(robot, other_names, poses_path, what):
-    missing = sorted(set(other_names) - set(robot))
-    extra = sorted(set(robot) - set(other_names))
-    if missing or extra:
-        parts = []
-        if missing:
-            parts.append(f"{len(missing)} {what} without a pose: {', '.join(missing)}")
-        if extra:
-            parts.append(f"{len(extra)} pose(s) without {what.rstrip('s')}: {', '.join(extra)}")
-        raise InputError("missing or extra pose entries; " + "; ".join(parts), poses_path)
-
-
-def _board_views(images, board, camera, detector, camera_path):
-    paths = list_images(images)
-    detection = detect_board_in_images(paths, board, detector)
-    if tuple(detection.image_size_px) != tuple(camera.image_size_px):
-        w, h = detection.image_size_px
-        cw, ch = camera.image_size_px
-        raise InputError(f"intrinsics are for {cw}x{ch} images but the images are {w}x{h}", camera_path)
-    views = [make_right_handed(v, board.pattern_size) for v in detection.views]
-    return paths, views, [p.name for p in detection.not_found]
-
-
 def _exclude(indices, reason_of, active, excluded):
     for i in sorted(indices, reverse=True):
         excluded.append({"image": active[i], "reason": reason_of(i)})
@@ -94,8 +70,8 @@ def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_p
     names = CHAIN_NAMES[setup]
     excluded, not_found, turned = [], [], []
     if images is not None:
-        paths, views, not_found = _board_views(images, board, camera, detector, camera_path)
-        _pair(robot, [p.name for p in paths], poses_path, "images")
+        paths, views, not_found = board_views_for_camera(images, board, camera, detector, camera_path)
+        pair_by_name(robot, [p.name for p in paths], poses_path, "images")
         inputs["images"] = {v.name: v.source_sha256 for v in views}
         poses = [estimate_board_pose(v, camera) for v in views]
         active = [v.name for v in views]
@@ -115,7 +91,7 @@ def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_p
                                           f"(blurred or glare?)", [active[i] for i in keep], excluded)]
     else:
         measured = read_camera_poses(camera_poses_path)
-        _pair(robot, list(measured), poses_path, "camera poses")
+        pair_by_name(robot, list(measured), poses_path, "camera poses")
         inputs["camera_poses"] = sha256_file(camera_poses_path)
         active = sorted(measured)
         views = None

@@ -1,0 +1,66 @@
+"""Reading handeye.yaml back: the calibrated chain, its set-up, board and provenance."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib.boards import board_from_description
+from calib.errors import InputError
+from calib.files import load_mapping, sha256_file
+from calib.handeye.chain import CHAIN_NAMES
+from calib.transforms import orthonormality_error
+
+ORTHONORMAL_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class HandEyeCalibration:
+    """A calibrated chain Y = A_i X C_i (see calib.handeye.chain) as stored in handeye.yaml."""
+
+    setup: str
+    X: np.ndarray
+    Y: np.ndarray
+    board: object
+    intrinsics_sha256: str | None
+    sigma_translation_m: np.ndarray
+    sigma_rotation_rad: np.ndarray
+    sha256: str
+    path: str
+
+
+def _transform(data, key, path) -> np.ndarray:
+    try:
+        T = np.asarray(data.get(key), dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{key} holds malformed numbers", path) from None
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)) or not np.allclose(T[3], [0, 0, 0, 1]):
+        raise InputError(f"{key} must be a 4x4 rigid transform", path)
+    if orthonormality_error(T[:3, :3]) > ORTHONORMAL_TOLERANCE:
+        raise InputError(f"{key} rotation is not orthonormal", path)
+    return T
+
+
+def read_handeye_file(path) -> HandEyeCalibration:
+    """Read and check a handeye.yaml written by `calib handeye`; a missing or garbled file raises InputError."""
+    data = load_mapping(path, "hand-eye file")
+    setup = data.get("setup")
+    if setup not in CHAIN_NAMES:
+        raise InputError(f"setup must be one of {', '.join(CHAIN_NAMES)}", path)
+    names = CHAIN_NAMES[setup]
+    board = data.get("board")
+    if not isinstance(board, dict):
+        raise InputError("no board recorded (a hand-eye file from --camera-poses cannot be validated with images)",
+                         path)
+    sigma = data.get("uncertainty_1sigma") or {}
+    try:
+        sigma_t = np.asarray(sigma.get("translation_mm", [0, 0, 0]), dtype=float) / 1000
+        sigma_r = np.radians(np.asarray(sigma.get("rotation_deg", [0, 0, 0]), dtype=float))
+    except (TypeError, ValueError, AttributeError):
+        raise InputError("uncertainty_1sigma holds malformed numbers", path) from None
+    intrinsics = data.get("intrinsics") if isinstance(data.get("intrinsics"), dict) else {}
+    return HandEyeCalibration(
+        setup, _transform(data, names.x, path), _transform(data, names.y, path), board_from_description(board, path),
+        intrinsics.get("sha256"), sigma_t, sigma_r, sha256_file(path), str(path),
+    )
