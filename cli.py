@@ -152,12 +152,14 @@ def cmd_handeye(args) -> int:
 
 def _print_verification(run, kind) -> None:
     result = run.result
-    print(f"{'image':16}{'RMS px':>9}{'max px':>9}{'RMS mm':>9}{'max mm':>9}")
+    print(f"{'image':16}{'RMS px':>9}{'max px':>9}{'RMS mm':>9}{'max mm':>9}{'excess mm':>11}")
     for view in result.views:
-        print(f"{view.name:16}{view.rms_px:9.3f}{view.max_px:9.3f}{view.rms_m * 1000:9.3f}{view.max_m * 1000:9.3f}")
+        print(f"{view.name:16}{view.rms_px:9.3f}{view.max_px:9.3f}{view.rms_m * 1000:9.3f}{view.max_m * 1000:9.3f}"
+              f"{view.excess_m * 1000:11.3f}")
     for name in run.not_found:
         print(f"{name:16} board not found, skipped")
-    print(f"{'all':16}{result.rms_px:9.3f}{result.max_px:9.3f}{result.rms_m * 1000:9.3f}{result.max_m * 1000:9.3f}")
+    print(f"{'all':16}{result.rms_px:9.3f}{result.max_px:9.3f}{result.rms_m * 1000:9.3f}{result.max_m * 1000:9.3f}"
+          f"{result.excess_rms_m * 1000:11.3f}")
     camera, board = result.camera_change, result.board_change
     print(f"camera on the flange: moved {camera.translation_m * 1000:.2f} mm (+-{camera.translation_se_m * 1000:.2f})"
           f" / {np.degrees(camera.rotation_rad):.3f} deg (+-{np.degrees(camera.rotation_se_rad):.3f})")
@@ -200,8 +202,10 @@ def cmd_status(args) -> int:
     try:
         chain = require_verified(args.intrinsics, args.handeye, record_path, args.max_age_h * 3600)
     except GateRefused as refusal:
+        if refusal.code in ("malformed", "edited"):
+            raise InputError(str(refusal)) from None
         print(f"state:      NOT VERIFIED ({refusal.code}): {refusal}")
-        return 2 if refusal.code in ("malformed", "edited") else 1
+        return 1
     print(f"state:      verified at {chain.verified_at.isoformat()} by calib {chain.record['kind']} on "
           f"{chain.record['host']}; expires {chain.expires_at.isoformat()}")
     return 0

@@ -21,31 +21,24 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from calib.boards import DEFAULT_BOARD_FILE, load_board  # noqa: E402
 from calib.camera_file import CameraModel  # noqa: E402
 from calib.handeye.board_poses import estimate_board_pose  # noqa: E402
 from calib.handeye.closed_form import METHODS, board_from_x, compare_methods  # noqa: E402
 from calib.handeye.refine import RefinementOptions, refine_chain  # noqa: E402
 from calib.transforms import transform_distance  # noqa: E402
-from calib.views import ObservedView  # noqa: E402
 from sim.camera_model import d435i_color_camera  # noqa: E402
-from sim.handeye_cell import T_EE_CAM_TRUE, draw_cell_views, perturb_pose  # noqa: E402
+from sim.handeye_cell import T_EE_CAM_TRUE, draw_cell_views, simulated_detections  # noqa: E402
 
 
 def simulate_trial(rng, views, pixel_sigma, robot_sigma_m, robot_sigma_rad):
     """Corner detections and recorded robot poses for one trial (no rendering: exact projections plus noise)."""
-    sim_camera = d435i_color_camera()
-    board = load_board(DEFAULT_BOARD_FILE)
     stations = draw_cell_views(views, rng)
-    observed, robot = [], []
-    for station in stations:
-        corners_cam = board.object_points() @ station.T_cam_board[:3, :3].T + station.T_cam_board[:3, 3]
-        pixels = sim_camera.project(corners_cam) + rng.normal(0, pixel_sigma, (board.corner_count, 2))
-        observed.append(ObservedView(station.name, pixels, board.object_points()))
-        robot.append(perturb_pose(station.T_base_ee_true, rng, robot_sigma_m, robot_sigma_rad))
+    observed, recorded = simulated_detections(stations, rng, pixel_sigma, robot_sigma_m=robot_sigma_m,
+                                              robot_sigma_rad=robot_sigma_rad)
+    sim_camera = d435i_color_camera()
     camera = CameraModel(sim_camera.K, sim_camera.dist, (sim_camera.width_px, sim_camera.height_px), "plumb_bob",
                          pixel_sigma * np.sqrt(2))
-    return observed, robot, camera
+    return observed, [recorded[v.name] for v in observed], camera
 
 
 def run_trial(rng, args):

@@ -161,3 +161,24 @@ def generate_handeye_samples(out_dir=DEFAULT_OUT_DIR, seed=DEFAULT_SEED, count=1
     truth = Path(out_dir) / "ground_truth.yaml"
     atomic_write_text(truth, dump_yaml(ground_truth_mapping(views, d435i_color_camera(), seed=seed)))
     return truth
+
+
+def simulated_detections(stations, rng, pixel_sigma_px, T_ee_cam=T_EE_CAM_TRUE, robot_sigma_m=ROBOT_NOISE_M,
+                         robot_sigma_rad=ROBOT_NOISE_RAD):
+    """Corner detections of the stations without rendering: exact projections plus Gaussian pixel noise (px per
+    coordinate), with the camera really at T_ee_cam; and the flange poses as recorded with robot noise.
+
+    Returns (views, recorded T_base_ee by view name).
+    """
+    from calib.views import ObservedView
+
+    camera = d435i_color_camera()
+    board = load_board(DEFAULT_BOARD_FILE)
+    views, recorded = [], {}
+    for station in stations:
+        T_cam_board = invert(station.T_base_ee_true @ T_ee_cam) @ T_BASE_BOARD_TRUE
+        corners = board.object_points() @ T_cam_board[:3, :3].T + T_cam_board[:3, 3]
+        pixels = camera.project(corners) + rng.normal(0, pixel_sigma_px, (board.corner_count, 2))
+        views.append(ObservedView(station.name, pixels, board.object_points()))
+        recorded[station.name] = perturb_pose(station.T_base_ee_true, rng, robot_sigma_m, robot_sigma_rad)
+    return views, recorded

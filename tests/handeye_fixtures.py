@@ -47,3 +47,27 @@ def handeye_copy(tmp_path):
     shutil.copytree(HANDEYE_SAMPLES / "images", tmp_path / "images")
     shutil.copy(HANDEYE_SAMPLES / "poses.yaml", tmp_path / "poses.yaml")
     return tmp_path / "images", tmp_path / "poses.yaml"
+
+
+@pytest.fixture(scope="session")
+def calibrated_cell(tmp_path_factory, sample_camera_file):
+    """camera.yaml and handeye.yaml as `calib demo` makes them, in a folder of their own (copy before editing)."""
+    from calib.handeye.pipeline import calibrate_handeye
+    from calib.handeye.records import write_handeye_outputs
+
+    folder = tmp_path_factory.mktemp("cell")
+    camera = folder / "camera.yaml"
+    shutil.copy(sample_camera_file, camera)
+    run = calibrate_handeye(HANDEYE_SAMPLES / "poses.yaml", camera, load_board(DEFAULT_BOARD_FILE),
+                            images=HANDEYE_SAMPLES / "images")
+    handeye, _ = write_handeye_outputs(run, folder / "handeye.yaml", camera)
+    return camera, handeye
+
+
+@pytest.fixture()
+def cell_copy(tmp_path, calibrated_cell):
+    """A private copy of the calibrated cell's files: (camera.yaml, handeye.yaml)."""
+    camera, handeye = (tmp_path / "camera.yaml", tmp_path / "handeye.yaml")
+    shutil.copy(calibrated_cell[0], camera)
+    shutil.copy(calibrated_cell[1], handeye)
+    return camera, handeye

@@ -20,20 +20,22 @@ from calib.errors import InputError
 from calib.handeye.board_poses import estimate_board_pose, project_board, turn_view
 from calib.handeye.chain import predicted_cam_board, robot_side
 from calib.transforms import invert, mean_transform, rotation_angle_rad, transform_distance
-from calib.validation.thresholds import SIGNIFICANCE, Thresholds
+from calib.validation.thresholds import FOCAL_SIGNIFICANCE, SIGNIFICANCE, Thresholds
 
 MIN_VIEWS = 3
 
 
 @dataclass
 class ViewResidual:
-    """One fresh view through the calibrated chain: RMS and max residual in px and in metres at the board."""
+    """One fresh view through the calibrated chain: RMS and max residual in px and in metres at the board, and
+    the chain excess (the RMS beyond what a free board pose leaves, see calib.validation.thresholds)."""
 
     name: str
     rms_px: float
     max_px: float
     rms_m: float
     max_m: float
+    excess_m: float = 0.0
 
 
 @dataclass
@@ -61,6 +63,8 @@ class VerificationResult:
     max_px: float
     rms_m: float
     max_m: float
+    excess_rms_m: float
+    worst_excess_m: float
     camera_change: Change
     board_change: Change
     focal_change_relative: float | None
@@ -104,21 +108,47 @@ def _change(reference, estimates, limit_m, limit_rad) -> Change:
     return Change(dt, dr, float(t_scatter), float(r_scatter), bool(exceeded))
 
 
-def _focal_change(views, camera):
-    """Relative change of the mean focal length refitted on the fresh views (distortion held), and its 1-sigma."""
-    flags = (cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3
-             | cv2.CALIB_FIX_TANGENT_DIST)
-    size = tuple(camera.image_size_px)
+def _refit_focal(views, camera):
+    """The focal length (px) that best explains the views with everything else in the camera held, or None."""
+    flags = (cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_FIX_PRINCIPAL_POINT | cv2.CALIB_FIX_ASPECT_RATIO
+             | cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3 | cv2.CALIB_FIX_TANGENT_DIST)
     try:
-        _, K, _, _, _, std, _, _ = cv2.calibrateCameraExtended(
+        _, K, *_ = cv2.calibrateCamera(
             [v.object_points_m.astype(np.float32) for v in views],
             [v.image_points_px.astype(np.float32).reshape(-1, 1, 2) for v in views],
-            size, camera.camera_matrix.copy(), camera.dist_coeffs.copy(), flags=flags)
+            tuple(camera.image_size_px), camera.camera_matrix.copy(), camera.dist_coeffs.copy(), flags=flags)
     except cv2.error:
+        return None
+    return float(np.mean(np.diag(K)[:2]))
+
+
+def _focal_change(views, camera):
+    """Relative change of the focal length refitted on the fresh views, and its jackknife standard error.
+
+    Only the focal length is free (aspect ratio, principal point and distortion held): a focus change scales both
+    focal lengths together. The standard error comes from leaving each view out in turn, which reflects the
+    views' real scatter (OpenCV's own covariance understates it about twofold on 8 views).
+    """
+    f_old = float(np.mean(np.diag(camera.camera_matrix)[:2]))
+    f_all = _refit_focal(views, camera)
+    leave_one_out = [_refit_focal(views[:i] + views[i + 1:], camera) for i in range(len(views))]
+    if f_all is None or any(f is None for f in leave_one_out):
         return None, None
-    f_old = np.mean(np.diag(camera.camera_matrix)[:2])
-    change = (np.mean(np.diag(K)[:2]) - f_old) / f_old
-    return float(change), float(np.mean(std.ravel()[:2]) / f_old)
+    n = len(views)
+    jackknife_se = np.sqrt((n - 1) / n * np.sum((np.array(leave_one_out) - np.mean(leave_one_out)) ** 2))
+    return (f_all - f_old) / f_old, float(jackknife_se / f_old)
+
+
+def _chain_confirms_focal_change(focal_change, X, X_estimates, C_list) -> bool:
+    """True when the camera's apparent shift along its optical axis agrees with a focal change.
+
+    Board poses solved with a focal length that is now too short put every board too far by focal_change x its
+    depth, so the camera seems to have moved along its own z axis by about focal_change x the mean depth. A
+    focal change without that shift is noise in the refit, not a changed lens.
+    """
+    shift_cam = X[:3, :3].T @ (mean_transform(X_estimates)[:3, 3] - X[:3, 3])
+    expected = focal_change * float(np.mean([C[2, 3] for C in C_list]))
+    return bool(np.sign(shift_cam[2]) == np.sign(expected) and abs(shift_cam[2]) >= 0.5 * abs(expected))
 
 
 def _chain_rms(views, A_list, X, Y, camera):
@@ -135,18 +165,24 @@ def verify(views, robot_poses, camera, handeye, thresholds=Thresholds()) -> Veri
     A_list = [robot_side(robot_poses[v.name], handeye.setup) for v in views]
     ordered, residuals = zip(*[_residual(v, A, X, Y, camera) for v, A in zip(views, A_list)])
     ordered = list(ordered)
-    C_list = [estimate_board_pose(v, camera).T_cam_board for v in ordered]
+    board_poses = [estimate_board_pose(v, camera) for v in ordered]
+    C_list = [p.T_cam_board for p in board_poses]
+    for residual, pose in zip(residuals, board_poses):
+        excess_px = np.sqrt(max(residual.rms_px**2 - pose.rms_px**2, 0.0))
+        residual.excess_m = float(excess_px * residual.rms_m / max(residual.rms_px, 1e-12))
     camera_change = _change(X, [invert(A) @ Y @ invert(C) for A, C in zip(A_list, C_list)],
                             thresholds.camera_shift_m, thresholds.camera_rotation_rad)
     board_change = _change(Y, [A @ X @ C for A, C in zip(A_list, C_list)],
                            thresholds.board_shift_m, thresholds.board_rotation_rad)
     focal, focal_se = _focal_change(ordered, camera)
     focal_changed = focal is not None and abs(focal) > thresholds.focal_change_relative and \
-        abs(focal) > SIGNIFICANCE * focal_se
+        abs(focal) > FOCAL_SIGNIFICANCE * focal_se and \
+        _chain_confirms_focal_change(focal, X, [invert(A) @ Y @ invert(C) for A, C in zip(A_list, C_list)], C_list)
     result = VerificationResult(
         list(residuals),
         float(np.sqrt(np.mean([r.rms_px**2 for r in residuals]))), max(r.max_px for r in residuals),
         float(np.sqrt(np.mean([r.rms_m**2 for r in residuals]))), max(r.max_m for r in residuals),
+        float(np.sqrt(np.mean([r.excess_m**2 for r in residuals]))), max(r.excess_m for r in residuals),
         camera_change, board_change, focal, focal_se, focal_changed,
     )
     _judge(result, thresholds, ordered, A_list, camera, handeye, C_list)
@@ -160,18 +196,19 @@ def _describe(change: Change) -> str:
 def _judge(result, thresholds, views, A_list, camera, handeye, C_list) -> None:
     """Fill in the failures and the single diagnosis a technician acts on."""
     limits = thresholds
-    if result.max_m > limits.residual_max_m:
-        result.failures.append(f"max residual {result.max_m * 1000:.2f} mm > {limits.residual_max_m * 1000:.2f} mm")
-    if result.rms_m > limits.residual_rms_m:
-        result.failures.append(f"RMS residual {result.rms_m * 1000:.2f} mm > {limits.residual_rms_m * 1000:.2f} mm")
+    if result.worst_excess_m > limits.view_excess_m:
+        result.failures.append(f"worst view's chain excess {result.worst_excess_m * 1000:.2f} mm > "
+                               f"{limits.view_excess_m * 1000:.2f} mm")
+    if result.excess_rms_m > limits.excess_rms_m:
+        result.failures.append(f"chain excess RMS {result.excess_rms_m * 1000:.2f} mm > "
+                               f"{limits.excess_rms_m * 1000:.2f} mm")
     if result.focal_changed:
         result.failures.append(f"focal length changed {result.focal_change_relative * 100:+.2f} %")
     if result.camera_change.exceeded:
         result.failures.append(f"camera moved {_describe(result.camera_change)} on the flange")
-    if result.board_change.exceeded:
-        result.failures.append(f"board moved {_describe(result.board_change)}")
     if not result.failures:
-        result.diagnosis = (f"calibration verified: max residual {result.max_m * 1000:.2f} mm, camera within "
+        result.diagnosis = (f"calibration verified: chain excess {result.excess_rms_m * 1000:.2f} mm RMS (worst view "
+                            f"{result.worst_excess_m * 1000:.2f} mm), camera within "
                             f"{_describe(result.camera_change)} of its calibrated pose on the flange")
         return
     if result.focal_changed:
@@ -182,7 +219,7 @@ def _judge(result, thresholds, views, A_list, camera, handeye, C_list) -> None:
         return
     moved_camera = result.camera_change.exceeded
     moved_board = result.board_change.exceeded
-    if moved_camera and moved_board:
+    if moved_camera and moved_board:  # both estimates absorb either cause: the better explanation wins
         X_new = mean_transform([invert(A) @ handeye.Y @ invert(C) for A, C in zip(A_list, C_list)])
         Y_new = mean_transform([A @ handeye.X @ C for A, C in zip(A_list, C_list)])
         camera_rms = _chain_rms(views, A_list, X_new, handeye.Y, camera)

@@ -70,8 +70,10 @@ def build_record(kind, result, thresholds, camera, handeye, inputs) -> dict:
             "max_px": result.max_px,
             "rms_mm": result.rms_m * 1000,
             "max_mm": result.max_m * 1000,
+            "excess_rms_mm": result.excess_rms_m * 1000,
+            "worst_view_excess_mm": result.worst_excess_m * 1000,
             "per_view": [{"image": v.name, "rms_px": v.rms_px, "max_px": v.max_px, "rms_mm": v.rms_m * 1000,
-                          "max_mm": v.max_m * 1000} for v in result.views],
+                          "max_mm": v.max_m * 1000, "excess_mm": v.excess_m * 1000} for v in result.views],
             "camera_on_flange": result.camera_change.as_record(),
             "board_on_table": result.board_change.as_record(),
             "focal_change_percent": None if result.focal_change_relative is None
