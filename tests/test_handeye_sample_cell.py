@@ -192,3 +192,23 @@ def test_parallel_rotation_axes_are_refused(tmp_path):
     proc = run_cli("handeye", "--poses", tmp_path / "poses.yaml", "--camera-poses", tmp_path / "cams.yaml",
                    "--out", tmp_path / "he.yaml")
     assert proc.returncode == 2 and "nearly one axis" in proc.stderr
+
+
+def test_refine_intrinsics_pulls_a_wrong_focal_length_back(true_camera_file, tmp_path, handeye_truth):
+    """A camera file whose fx, fy are 3 px long, with a loose prior: the joint solve moves them toward the truth."""
+    from calib.handeye.refine import RefinementOptions
+
+    data = yaml.safe_load(true_camera_file.read_text())
+    data["camera_matrix"]["data"][0] += 3.0
+    data["camera_matrix"]["data"][4] += 3.0
+    data["calibration"] = {"rms_px": 0.15, "std_devs": {"fx": 5.0, "fy": 5.0, "cx": 2.0, "cy": 2.0}}
+    wrong = tmp_path / "camera_wrong.yaml"
+    wrong.write_text(yaml.safe_dump(data))
+    board = load_board(DEFAULT_BOARD_FILE)
+    run = calibrate_handeye(HANDEYE_SAMPLES / "poses.yaml", wrong, board, images=HANDEYE_SAMPLES / "images",
+                            options=RefinementOptions(refine_intrinsics=True))
+    fx_true = handeye_truth["camera_matrix"][0][0]
+    assert abs(run.refinement.camera_matrix[0, 0] - fx_true) < 1.0
+    fixed = calibrate_handeye(HANDEYE_SAMPLES / "poses.yaml", wrong, board, images=HANDEYE_SAMPLES / "images")
+    truth = np.array(handeye_truth["T_ee_cam"])
+    assert transform_distance(run.X, truth)[0] < transform_distance(fixed.X, truth)[0]
