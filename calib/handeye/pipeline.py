@@ -49,11 +49,71 @@ class HandEyeRun:
     options: RefinementOptions = RefinementOptions()
 
 
-def _exclude(indices, reason_of, active, excluded):
+def _exclude(indices, reason_of, names, excluded) -> list[int]:
+    """Record the views at `indices` (into `names`) as excluded with their reasons; return the kept indices."""
     for i in sorted(indices, reverse=True):
-        excluded.append({"image": active[i], "reason": reason_of(i)})
-    keep = [i for i in range(len(active)) if i not in set(indices)]
-    return keep
+        excluded.append({"image": names[i], "reason": reason_of(i)})
+    return [i for i in range(len(names)) if i not in set(indices)]
+
+
+@dataclass
+class _Observations:
+    """The views entering the solve: names, robot side A_i, board poses C_i, corners (None for pose-only data)."""
+
+    names: list
+    A: list
+    C: list
+    views: list | None
+    keep: list
+    excluded: list = field(default_factory=list)
+    turned: list = field(default_factory=list)
+    not_found: list = field(default_factory=list)
+
+    def kept(self, items):
+        return [items[i] for i in self.keep]
+
+
+def _from_images(images, board, camera, camera_path, robot, poses_path, setup, detector, inputs) -> _Observations:
+    """Detect, pair, pose and order the image views; exclude the refused and the blurred ones."""
+    paths, views, not_found = board_views_for_camera(images, board, camera, detector, camera_path)
+    pair_by_name(robot, [p.name for p in paths], poses_path, "images")
+    inputs["images"] = {v.name: v.source_sha256 for v in views}
+    poses = [estimate_board_pose(v, camera) for v in views]
+    names = [v.name for v in views]
+    A = [robot_side(robot[n], setup) for n in names]
+    C = [p.T_cam_board for p in poses]
+    obs = _Observations(names, A, C, views, list(range(len(names))), not_found=not_found)
+    turn = half_turn_transform(board.pattern_size, board.square_size_m)
+    flags, refused = choose_consistent_orders(A, C, turn) if len(A) >= 2 else (np.zeros(len(A), bool), [])
+    for i, flag in enumerate(flags):
+        if flag:
+            views[i], C[i] = turn_view(views[i]), C[i] @ turn
+            obs.turned.append(names[i])
+    obs.keep = _exclude(refused, lambda i: "board corner order agrees with the robot motion in neither or both "
+                        "half-turns (wrong image/pose pairing?)", names, obs.excluded)
+    rms = obs.kept([p.rms_px for p in poses])
+    blurred = robust.pnp_outliers(rms)
+    kept_positions = _exclude(blurred, lambda k: f"board pose fits poorly: PnP RMS {rms[k]:.2f} px (blurred or "
+                              "glare?)", obs.kept(names), obs.excluded)
+    obs.keep = [obs.keep[k] for k in kept_positions]
+    return obs
+
+
+def _from_camera_poses(camera_poses_path, robot, poses_path, setup, inputs) -> _Observations:
+    """Pair board poses measured by another detector with the robot poses."""
+    measured = read_camera_poses(camera_poses_path)
+    pair_by_name(robot, list(measured), poses_path, "camera poses")
+    inputs["camera_poses"] = sha256_file(camera_poses_path)
+    names = sorted(measured)
+    return _Observations(names, [robot_side(robot[n], setup) for n in names], [measured[n] for n in names], None,
+                         list(range(len(names))))
+
+
+def _initial_method(methods):
+    for name in ("TSAI", "PARK", "HORAUD", "DANIILIDIS", "ANDREFF"):
+        if methods.get(name) is not None:
+            return methods[name]["X"]
+    raise InputError("every closed-form hand-eye method failed on these views: the motion is degenerate")
 
 
 def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_poses_path=None,
@@ -63,62 +123,37 @@ def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_p
         raise InputError("give exactly one of --images DIR or --camera-poses FILE")
     if images is not None and camera_path is None:
         raise InputError("--images needs --intrinsics camera.yaml")
+    robot_side(np.eye(4), setup)  # rejects an unknown set-up before any work
     camera = read_camera_file(camera_path) if camera_path is not None else None
     robot = read_robot_poses(poses_path)
     inputs = {"poses": sha256_file(poses_path), "intrinsics": camera.source_sha256 if camera else None}
-    robot_side(np.eye(4), setup)  # rejects an unknown set-up before any work
-    names = CHAIN_NAMES[setup]
-    excluded, not_found, turned = [], [], []
     if images is not None:
-        paths, views, not_found = board_views_for_camera(images, board, camera, detector, camera_path)
-        pair_by_name(robot, [p.name for p in paths], poses_path, "images")
-        inputs["images"] = {v.name: v.source_sha256 for v in views}
-        poses = [estimate_board_pose(v, camera) for v in views]
-        active = [v.name for v in views]
-        A = [robot_side(robot[n], setup) for n in active]
-        C = [p.T_cam_board for p in poses]
-        turn = half_turn_transform(board.pattern_size, board.square_size_m)
-        flags, refused = choose_consistent_orders(A, C, turn) if len(A) >= 2 else (np.zeros(len(A), bool), [])
-        for i, flag in enumerate(flags):
-            if flag:
-                views[i], C[i] = turn_view(views[i]), C[i] @ turn
-                turned.append(active[i])
-        rms = [p.rms_px for p in poses]
-        keep = _exclude(refused, lambda i: "board corner order agrees with the robot motion in neither or both "
-                        "half-turns (wrong image/pose pairing?)", active, excluded)
-        blurred = robust.pnp_outliers([rms[i] for i in keep])
-        keep = [keep[k] for k in _exclude(blurred, lambda k: f"board pose fits poorly: PnP RMS {rms[keep[k]]:.2f} px "
-                                          f"(blurred or glare?)", [active[i] for i in keep], excluded)]
+        obs = _from_images(images, board, camera, camera_path, robot, poses_path, setup, detector, inputs)
     else:
-        measured = read_camera_poses(camera_poses_path)
-        pair_by_name(robot, list(measured), poses_path, "camera poses")
-        inputs["camera_poses"] = sha256_file(camera_poses_path)
-        active = sorted(measured)
-        views = None
-        A = [robot_side(robot[n], setup) for n in active]
-        C = [measured[n] for n in active]
-        keep = list(range(len(active)))
-    if len(keep) < 3:
-        raise InputError(f"only {len(keep)} usable view(s); hand-eye needs at least 3")
-    sub = lambda items: [items[i] for i in keep]  # noqa: E731
-    chain_out = robust.find_chain_outliers(sub(A), sub(C), sub(views) if views else None, camera if views else None)
-    keep = [keep[k] for k in _exclude(
-        chain_out, lambda k: "disagrees with the other views through the chain (wrong image/pose pairing, "
-        "or the board or camera moved)", sub(active), excluded)]
-    A_used, C_used = sub(A), sub(C)
+        obs = _from_camera_poses(camera_poses_path, robot, poses_path, setup, inputs)
+    if len(obs.keep) < 3:
+        raise InputError(f"only {len(obs.keep)} usable view(s); hand-eye needs at least 3")
+    with_corners = obs.views is not None
+    chain_out = robust.find_chain_outliers(obs.kept(obs.A), obs.kept(obs.C),
+                                           obs.kept(obs.views) if with_corners else None,
+                                           camera if with_corners else None)
+    kept_positions = _exclude(chain_out, lambda k: "disagrees with the other views through the chain (wrong "
+                              "image/pose pairing, or the board or camera moved)", obs.kept(obs.names), obs.excluded)
+    obs.keep = [obs.keep[k] for k in kept_positions]
+    names, A_used, C_used = obs.kept(obs.names), obs.kept(obs.A), obs.kept(obs.C)
     warnings = assess_motion(A_used)
     methods = compare_methods(A_used, C_used)
-    X0 = methods["TSAI"]["X"]
+    X0 = _initial_method(methods)
     Y0 = board_from_x(A_used, X0, C_used)
-    if views is not None:
-        refinement = refine_chain(sub(views), A_used, X0, Y0, camera, options, camera.std_devs)
-        per_view = dict(zip(sub(active), refinement.per_view_rms_px))
+    if with_corners:
+        refinement = refine_chain(obs.kept(obs.views), A_used, X0, Y0, camera, options, camera.std_devs)
+        per_view = dict(zip(names, refinement.per_view_rms_px))
     else:
         refinement = refine_chain_from_poses(A_used, C_used, X0, Y0)
         per_view = {}
     return HandEyeRun(
-        setup, names, refinement.X, refinement.Y, refinement.sigma_translation_m, refinement.sigma_rotation_rad,
-        methods, sub(active), dict(zip(sub(active), sub([robot[n] for n in active]))), dict(zip(sub(active), C_used)),
-        per_view, excluded, not_found, turned, warnings, board, camera, inputs, refinement,
+        setup, CHAIN_NAMES[setup], refinement.X, refinement.Y, refinement.sigma_translation_m,
+        refinement.sigma_rotation_rad, methods, names, {n: robot[n] for n in names}, dict(zip(names, C_used)),
+        per_view, obs.excluded, obs.not_found, obs.turned, warnings, board, camera, inputs, refinement,
         options.pixel_sigma_px or (camera.rms_px if camera else None), options,
     )
