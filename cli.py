@@ -345,16 +345,338 @@ def main(argv=None) -> int:
 # ---- grasp: one registration function per area, each adding its own subcommands ----
 
 
+def cmd_complete(args) -> int:
+    from dataclasses import replace
+
+    from grasp.depth.files import complete_files
+    from grasp.depth.pipeline import CompletionOptions
+
+    options = replace(CompletionOptions(), solve_width_px=args.solve_width)
+    summary = complete_files(args.rgb, args.depth, args.intrinsics, args.out, options)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f"completed {summary['width_px']}x{summary['height_px']} px in {summary['seconds']:.3f} s: "
+          f"{summary['missing_before_px']} px missing before, {summary['missing_after_px']} after; "
+          f"transparent mask {summary['mask_px']} px (geometric cues)")
+    print(f"wrote {summary['out']}")
+    return 0
+
+
+def cmd_eval_depth(args) -> int:
+    from dataclasses import replace
+
+    from grasp.depth.evaluate import evaluate, format_table
+    from grasp.depth.method_names import METHOD_NAMES
+    from grasp.depth.pipeline import CompletionOptions
+
+    names = METHOD_NAMES if args.method == "all" else (args.method,)
+    out = sys.stderr if args.json else sys.stdout
+    results = evaluate(args.dataset, names, replace(CompletionOptions(), solve_width_px=args.solve_width),
+                       progress=lambda name: print(f"  {name}", file=out))
+    if args.json:
+        print(json.dumps(results, indent=2))
+        return 0
+    print(format_table(results))
+    return 0
+
+
+def cmd_tube_scenes(args) -> int:
+    from sim.tube_scenes import generate_tube_scenes
+
+    width, height = _size_px(args.size)
+    prefixes = generate_tube_scenes(args.out, args.count, args.seed, (width, height))
+    print(f"wrote {len(prefixes)} scenes ({width}x{height} px, seed {args.seed}) to {args.out}")
+    return 0
+
+
+def _size_px(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size must be WIDTHxHEIGHT, e.g. 640x480 (got {text!r})") from None
+    if width < 32 or height < 32:
+        raise InputError(f"--size {text} is too small (at least 32x32)")
+    return width, height
+
+
+def cmd_tube_top(args) -> int:
+    from grasp.tubes import TubeTopOptions, grasp_target
+    from grasp.tubes.files import tube_tops_from_files
+
+    tops = tube_tops_from_files(args.depth, args.intrinsics, TubeTopOptions(min_confidence=args.min_confidence))
+    target = grasp_target(tops, args.min_confidence)
+    if args.json:
+        print(json.dumps({"grasp_target": target.as_dict(), "tubes": [t.as_dict() for t in tops]}, indent=2))
+        return 0
+    print(f"{len(tops)} tube tops (camera frame, OpenCV axes):")
+    print(f"{'#':>3}{'x mm':>9}{'y mm':>9}{'z mm':>9}{'radius mm':>11}{'height mm':>11}{'confidence':>12}")
+    for i, top in enumerate(tops):
+        x, y, z = top.centre_cam_m * 1000
+        print(f"{i:3d}{x:9.1f}{y:9.1f}{z:9.1f}{top.radius_m * 1000:11.1f}{top.height_m * 1000:11.1f}"
+              f"{top.confidence:12.2f}")
+    x, y, z = target.centre_cam_m * 1000
+    print(f"grasp point (highest confident top): [{x:.1f}, {y:.1f}, {z:.1f}] mm, confidence {target.confidence:.2f}")
+    return 0
+
+
 def add_perception_commands(commands) -> None:
-    """`grasp complete`, `grasp eval-depth`, ... (transparent-tube perception)."""
+    """`grasp complete`, `grasp eval-depth`, `grasp tube-scenes`, `grasp tube-top` (transparent-tube perception)."""
+    from grasp.depth.method_names import METHOD_NAMES
+
+    complete = commands.add_parser("complete", help="complete raw depth over transparent objects (geometric cues)")
+    complete.add_argument("--rgb", required=True, help="colour image registered to the depth (PNG/JPEG)")
+    complete.add_argument("--depth", required=True, help="raw depth: .exr/.npy in metres or 16-bit .png in mm")
+    complete.add_argument("--intrinsics", required=True, help="camera.yaml (or ClearGrasp camera_intrinsics.yaml)")
+    complete.add_argument("--out", required=True, help="completed depth to write (.exr/.npy metres, .png mm)")
+    complete.add_argument("--solve-width", type=int, default=320, help="width of the global solve (px)")
+    complete.add_argument("--json", action="store_true")
+    complete.set_defaults(func=cmd_complete)
+
+    evaluate = commands.add_parser("eval-depth", help="Table 1/2-style evaluation on a ClearGrasp-layout folder")
+    evaluate.add_argument("--dataset", required=True, help="folder in ClearGrasp's real-image layout")
+    evaluate.add_argument("--method", choices=[*METHOD_NAMES, "all"], default="all")
+    evaluate.add_argument("--solve-width", type=int, default=320, help="width of the global solve (px)")
+    evaluate.add_argument("--json", action="store_true",
+                          help="print {method: {rmse, rel, mae, delta105, delta110, delta125, images}}")
+    evaluate.set_defaults(func=cmd_eval_depth)
+
+    scenes = commands.add_parser("tube-scenes", help="generate synthetic glass-tube rack scenes (ClearGrasp layout)")
+    scenes.add_argument("--out", required=True, help="folder to write")
+    scenes.add_argument("--count", type=int, default=50)
+    scenes.add_argument("--seed", type=int, default=20261215)
+    scenes.add_argument("--size", default="640x480", help="image size WIDTHxHEIGHT (D435i intrinsics scaled)")
+    scenes.set_defaults(func=cmd_tube_scenes)
+
+    tube_top = commands.add_parser("tube-top", help="list the tube tops in a (completed) depth image")
+    tube_top.add_argument("--depth", required=True, help="depth image (.exr/.npy metres, 16-bit .png mm)")
+    tube_top.add_argument("--intrinsics", required=True, help="camera.yaml (or ClearGrasp camera_intrinsics.yaml)")
+    tube_top.add_argument("--min-confidence", type=float, default=0.5, help="for the grasp point (0..1)")
+    tube_top.add_argument("--json", action="store_true")
+    tube_top.set_defaults(func=cmd_tube_top)
+
+
+def _robot_envelope(args):
+    from grasp.robot.envelope import SafetyEnvelope, load_envelope
+
+    return load_envelope(args.envelope) if getattr(args, "envelope", None) else SafetyEnvelope()
+
+
+def _robot_link(args, envelope=None):
+    from grasp.robot.link import RobotLink
+
+    return RobotLink(args.host, envelope=envelope, timeout_s=args.timeout)
+
+
+def _robot_errors():
+    from grasp.robot.errors import RobotError
+
+    return RobotError
+
+
+def cmd_emulate_ur(args) -> int:
+    from sim.ur_emulator.app import run
+
+    return run(args.host, args.version)
+
+
+def cmd_emulate_pgi(args) -> int:
+    from sim.pgi_emulator import run
+
+    return run(args.host, args.port)
+
+
+def cmd_robot_status(args) -> int:
+    try:
+        with _robot_link(args) as link:
+            state = link.state()
+    except _robot_errors() as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps({"host": args.host, **state.__dict__}, indent=2))
+        return 0
+    print(f"connected to {args.host}")
+    for line in state.describe():
+        print(line)
+    return 0
+
+
+def cmd_robot_move(args) -> int:
+    if (args.joints is None) == (args.pose is None):
+        raise InputError("give exactly one of --joints J1..J6 (rad) or --pose X Y Z RX RY RZ (m, rad)")
+    from grasp.robot.dry_run import describe_move
+
+    linear = args.pose is not None
+    target = args.pose if linear else args.joints
+    speed = args.speed if args.speed is not None else (0.1 if linear else 0.5)
+    acceleration = args.acceleration if args.acceleration is not None else 0.5
+    envelope = _robot_envelope(args)
+    envelope.check_move(target, speed, acceleration, linear)
+    if args.dry_run:
+        for line in describe_move(envelope, target, speed, acceleration, linear):
+            print(line)
+        return 0
+    RobotError = _robot_errors()
+    try:
+        with _robot_link(args, envelope) as link:
+            state = link.state()
+            start = state.tcp_pose if linear else state.q_rad
+            print(f"{'moveL' if linear else 'moveJ'} on {args.host}: from {' '.join(f'{v:+.4f}' for v in start)}"
+                  f" to {' '.join(f'{v:+.4f}' for v in target)}")
+            if not args.yes:
+                try:
+                    answer = input("move the robot? [y/N] ")
+                except EOFError:
+                    answer = ""
+                if answer.strip().lower() not in ("y", "yes"):
+                    raise InputError("move not confirmed (nothing was sent; give --yes to move without asking)")
+            result = link.move_l(target, speed, acceleration) if linear else link.move_j(target, speed, acceleration)
+            final = link.state()
+    except RobotError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    print(f"done in {result['duration_s']:.3f} s; q (rad): {' '.join(f'{v:+.5f}' for v in final.q_rad)}")
+    print(f"TCP pose: {' '.join(f'{v:+.5f}' for v in final.tcp_pose)}")
+    return 0
+
+
+def _gripper(args):
+    from grasp.gripper.pgi import PgiGripper
+
+    if args.serial:
+        return PgiGripper.over_serial(args.serial, timeout_s=args.timeout)
+    if not args.host:
+        raise InputError("give --host H (tool forwarder, port --port) or --serial DEVICE")
+    return PgiGripper.over_tcp(args.host, args.port, timeout_s=args.timeout)
+
+
+def cmd_gripper(args) -> int:
+    from grasp.gripper.pgi import GripperError
+
+    try:
+        with _gripper(args) as gripper:
+            if args.action == "init":
+                status = gripper.initialize(full_calibration=args.full)
+            elif args.action == "move":
+                status = gripper.move(args.position, args.force, args.speed)
+            elif args.action == "grip":
+                status = gripper.grip(args.force or 50, args.speed or 50, args.position or 0)
+            else:
+                status = gripper.status()
+    except GripperError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    print(status.describe())
+    return 0
+
+
+def _add_robot_connection(parser):
+    parser.add_argument("--host", required=True, help="robot controller address (no default)")
+    parser.add_argument("--timeout", type=float, default=10.0, help="connect timeout in s (default 10)")
 
 
 def add_robot_commands(commands) -> None:
     """`grasp emulate-ur`, `grasp emulate-pgi`, `grasp robot ...`, `grasp gripper ...` (robot layer)."""
+    emulate = commands.add_parser("emulate-ur", help="run a UR controller emulator in the foreground")
+    emulate.add_argument("--host", required=True, help="loopback address to bind, e.g. 127.0.0.2")
+    emulate.add_argument("--version", choices=["5.11", "3.15"], default="5.11",
+                         help="e-Series 5.11 (500 Hz, UR5e) or CB3 3.15 (125 Hz, UR5)")
+    emulate.set_defaults(func=cmd_emulate_ur)
+
+    pgi = commands.add_parser("emulate-pgi", help="run a PGI gripper emulator (Modbus RTU over TCP)")
+    pgi.add_argument("--host", required=True)
+    pgi.add_argument("--port", type=int, default=54321)
+    pgi.set_defaults(func=cmd_emulate_pgi)
+
+    robot = commands.add_parser("robot", help="UR5 state and motion").add_subparsers(dest="robot_command",
+                                                                                    required=True)
+    status = robot.add_parser("status", help="connection, modes, q and TCP pose")
+    _add_robot_connection(status)
+    status.add_argument("--json", action="store_true")
+    status.set_defaults(func=cmd_robot_status)
+
+    move = robot.add_parser("move", help="moveJ (--joints) or moveL (--pose) inside the safety envelope")
+    _add_robot_connection(move)
+    move.add_argument("--joints", type=float, nargs=6, metavar="Q", help="target joint angles (rad)")
+    move.add_argument("--pose", type=float, nargs=6, metavar="P", help="target TCP pose x y z (m) rx ry rz (rad)")
+    move.add_argument("--speed", type=float, help="rad/s for --joints (default 0.5), m/s for --pose (default 0.1)")
+    move.add_argument("--acceleration", type=float, help="rad/s^2 or m/s^2 (default 0.5)")
+    move.add_argument("--envelope", help="safety envelope YAML/JSON (default: the built-in cell envelope)")
+    move.add_argument("--yes", action="store_true", help="move without asking for confirmation")
+    move.add_argument("--dry-run", action="store_true", help="check the envelope and print what would be sent")
+    move.set_defaults(func=cmd_robot_move)
+
+    gripper = commands.add_parser("gripper", help="PGI gripper over Modbus RTU")
+    gripper.add_argument("action", choices=["status", "init", "move", "grip"])
+    gripper.add_argument("--host", help="tool forwarder address (RTU over TCP)")
+    gripper.add_argument("--port", type=int, default=54321)
+    gripper.add_argument("--serial", help="serial device instead of TCP, e.g. /dev/ttyUSB0")
+    gripper.add_argument("--timeout", type=float, default=1.0, help="Modbus answer timeout in s")
+    gripper.add_argument("--position", type=int, help="opening 0..1000 per mille (1000 = open)")
+    gripper.add_argument("--force", type=int, help="force 20..100 %%")
+    gripper.add_argument("--speed", type=int, help="speed 1..100 %%")
+    gripper.add_argument("--full", action="store_true", help="init: full calibration")
+    gripper.set_defaults(func=cmd_gripper)
+
+
+def _motion_numbers(text: str, count: int, option: str) -> np.ndarray:
+    """`count` comma-separated numbers from an option value (InputError otherwise)."""
+    try:
+        values = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        values = np.array([])
+    if values.shape != (count,) or not np.all(np.isfinite(values)):
+        raise InputError(f"{option} needs {count} comma-separated numbers, got {text!r}")
+    return values
+
+
+def cmd_plan(args) -> int:
+    from calib.transforms import from_ur_pose
+    from grasp.kinematics import NOMINAL_MODELS, URKinematics
+    from grasp.motion.planner import PlanOptions
+    from grasp.motion.pose_planning import make_planner, plan_to_pose
+    from grasp.motion.report import plan_lines, plan_mapping, write_profile_plot
+    from grasp.motion.scene import default_scene, load_scene
+    from grasp.motion.spline import CENTRIPETAL, CHORD_LENGTH
+
+    q_start = _motion_numbers(args.from_q, 6, "--from-q")
+    T_target = from_ur_pose(_motion_numbers(args.to_pose, 6, "--to-pose"))
+    T_flange_tcp = from_ur_pose(_motion_numbers(args.tcp, 6, "--tcp")) if args.tcp else np.eye(4)
+    if args.clearance is not None and not (np.isfinite(args.clearance) and args.clearance >= 0):
+        raise InputError(f"--clearance must be non-negative, got {args.clearance}")
+    scene = load_scene(args.scene) if args.scene else default_scene()
+    kinematics = URKinematics(NOMINAL_MODELS[scene.robot], T_flange_tcp)
+    options = PlanOptions(alpha=CENTRIPETAL if args.centripetal else CHORD_LENGTH, seed=args.seed)
+    planner = make_planner(scene, kinematics, options, clearance_m=args.clearance)
+    plan = plan_to_pose(planner, kinematics, q_start, T_target)
+    if plan.ok and args.plot:
+        write_profile_plot(plan, planner.motion_limits, args.plot)
+    if args.json:
+        print(json.dumps(plan_mapping(plan, planner.motion_limits)))
+    else:
+        print("\n".join(plan_lines(plan, planner.motion_limits)))
+        if plan.ok and args.plot:
+            print(f"wrote {args.plot}")
+    return 0 if plan.ok else 1
 
 
 def add_motion_commands(commands) -> None:
     """`grasp plan` (kinematics and motion)."""
+    plan = commands.add_parser("plan", help="collision-free, time-optimal joint motion to a flange or TCP pose",
+                               description="Plan from joint angles to a UR pose (base frame): RRT-Connect, shortcut, "
+                                           "checked B-spline, TOPP; prints duration, waypoints and clearance. "
+                                           "Write negative values as --from-q=-1.57,...")
+    plan.add_argument("--from-q", required=True, help="start joint angles q1,...,q6 (rad)")
+    plan.add_argument("--to-pose", required=True, help="goal pose x,y,z,rx,ry,rz (m, rotation vector in rad)")
+    plan.add_argument("--scene", help="scene YAML (default: table, rack and 10 tubes in front of the robot)")
+    plan.add_argument("--tcp", help="TCP offset on the flange x,y,z,rx,ry,rz (default: none, the pose is tool0)")
+    plan.add_argument("--clearance", type=float, help="minimum clearance in metres (default: the scene's)")
+    plan.add_argument("--centripetal", action="store_true", help="centripetal spline parameters (default chord)")
+    plan.add_argument("--seed", type=int, default=0, help="planner random seed (default 0)")
+    plan.add_argument("--json", action="store_true", help="print ok, duration_s, min_clearance_m, q_final, samples")
+    plan.add_argument("--plot", help="write a PNG of joint position, velocity and acceleration")
+    plan.set_defaults(func=cmd_plan)
 
 
 def build_grasp_parser() -> argparse.ArgumentParser:

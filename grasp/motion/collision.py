@@ -1,0 +1,194 @@
+"""Per-configuration and along-path collision checking with coal (through pinocchio's geometry model).
+
+The arm's DH chain is built as a pinocchio model of six z-revolute joints; every robot part (arm capsules, gripper,
+a held tube) is a coal shape on its DH frame, every scene shape is fixed in the base frame. Checked pairs: each
+robot part against each scene shape, and robot parts two or more links apart (minus pairs that touch by design).
+
+A configuration is free when every checked pair is at least `clearance_m` apart (coal's security margin). A path
+is checked by conservative advancement: with per-pair distance d and a bound on how fast the pair can approach
+(each joint's rate times the largest lever arm from its axis to the moving part), the path is safe for the next
+(d - clearance) / rate of its parameter, so it is proven free everywhere, not only at samples. Each checked point
+must keep `advance_slack_m` above the clearance so that the advancement makes progress. Pairs are grouped by the
+link of their moving part (one coal query per group returns the group's nearest pair), which keeps a query at
+about 70 us for the 10-tube cell.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from grasp.kinematics.dh import DHParameters
+from grasp.motion.robot_geometry import ALWAYS_TOUCHING, RobotPart
+from grasp.motion.shapes import Shape
+
+ADVANCE_SLACK_M = 0.0005
+
+
+@dataclass(frozen=True)
+class PathCheck:
+    """Outcome of a path check: free or not, the smallest pair distance seen (m) and the path parameter where it was
+    seen, where the check failed (None when free) and how many configurations were evaluated."""
+
+    free: bool
+    min_distance_m: float
+    min_at: float
+    failed_at: float | None
+    evaluations: int
+
+
+class LinearPath:
+    """The straight joint-space segment q(u) = a + u (b - a), u in [0, 1] (radians)."""
+
+    def __init__(self, q_a, q_b):
+        self.q_a = np.asarray(q_a, dtype=np.float64)
+        self.delta = np.asarray(q_b, dtype=np.float64) - self.q_a
+        self.start, self.end = 0.0, 1.0
+        self._speed = np.abs(self.delta)
+
+    def position(self, u) -> np.ndarray:
+        """q at parameter u (rad)."""
+        return self.q_a + u * self.delta
+
+    def speed_bound(self, u):
+        """(|dq/du| bound per joint, parameter up to which it holds)."""
+        return self._speed, self.end
+
+
+class CollisionChecker:
+    """Collision and clearance queries for one arrangement of robot parts and scene shapes."""
+
+    def __init__(self, dh: DHParameters, robot_parts: list[RobotPart], environment: list[Shape], clearance_m: float,
+                 ignored_pairs=frozenset(), advance_slack_m: float = ADVANCE_SLACK_M):
+        self.clearance_m = float(clearance_m)
+        self.advance_slack_m = float(advance_slack_m)
+        self.model, link_frames = _chain_model(dh)
+        self.data = self.model.createData()
+        self.geometry = pin.GeometryModel()
+        robot_ids = [self._add(part.shape, *_placement(link_frames, part)) for part in robot_parts]
+        scene_ids = [self._add(shape, 0, pin.SE3(shape.T_frame_shape)) for shape in environment]
+        ignored = {frozenset(pair) for pair in ignored_pairs} | ALWAYS_TOUCHING
+        levers = [_lever_arms(dh, part) for part in robot_parts]
+        pairs, moving = [], []
+        for i, part in enumerate(robot_parts):
+            for j, shape in enumerate(environment):
+                if frozenset({part.shape.name, shape.name}) not in ignored:
+                    pairs.append((robot_ids[i], scene_ids[j]))
+                    moving.append(i)
+            for k in range(i):
+                high = i if part.link >= robot_parts[k].link else k
+                apart = abs(part.link - robot_parts[k].link)
+                if apart >= 2 and frozenset({part.shape.name, robot_parts[k].shape.name}) not in ignored:
+                    pairs.append((robot_ids[k], robot_ids[i]))
+                    moving.append(high)
+        for a, b in pairs:
+            self.geometry.addCollisionPair(pin.CollisionPair(a, b))
+        self.pair_names = [(self.geometry.geometryObjects[a].name, self.geometry.geometryObjects[b].name)
+                           for a, b in pairs]
+        self.geometry_data = self._data_for(range(len(pairs)))
+        # One query group per moving link; its lever arms bound every pair in it (a self pair's relative motion
+        # involves only some of the moving part's joints).
+        self.groups, group_levers = [], []
+        for link in sorted({robot_parts[m].link for m in moving}):
+            members = [p for p, m in enumerate(moving) if robot_parts[m].link == link]
+            self.groups.append(self._data_for(members))
+            group_levers.append(np.max([levers[moving[p]] for p in members], axis=0))
+        self.group_levers = np.array(group_levers).reshape(-1, 6)
+
+    def _data_for(self, pair_indices):
+        """A GeometryData in which only the given pairs are active, at the clearance margin."""
+        data = pin.GeometryData(self.geometry)
+        data.deactivateAllCollisionPairs()
+        for index in pair_indices:
+            data.activateCollisionPair(index)
+        for request in data.collisionRequests:
+            request.security_margin = self.clearance_m
+        return data
+
+    def _add(self, shape: Shape, joint: int, placement) -> int:
+        """Add a shape to the geometry model on a joint (0: the base frame); returns its id."""
+        return self.geometry.addGeometryObject(pin.GeometryObject(shape.name, joint, placement, shape.coal_geometry()))
+
+    @property
+    def pair_count(self) -> int:
+        """Number of checked pairs."""
+        return len(self.pair_names)
+
+    def is_free(self, q) -> bool:
+        """True when every checked pair is at least the clearance apart at q (6, rad)."""
+        return not pin.computeCollisions(self.model, self.data, self.geometry, self.geometry_data,
+                                         np.asarray(q, dtype=np.float64), True)
+
+    def pair_distances(self, q) -> np.ndarray:
+        """Distance (m) of every checked pair at q (negative: penetration depth), in `pair_names` order."""
+        pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data, np.asarray(q, dtype=np.float64))
+        return np.fromiter((r.min_distance for r in self.geometry_data.distanceResults), float, self.pair_count)
+
+    def group_distances(self, q) -> np.ndarray:
+        """Smallest pair distance (m) of each moving-link group at q: their minimum is the configuration's
+        clearance."""
+        q = np.asarray(q, dtype=np.float64)
+        return np.array([data.distanceResults[pin.computeDistances(self.model, self.data, self.geometry, data, q)]
+                         .min_distance for data in self.groups])
+
+    def closest_pair(self, q) -> tuple[float, str, str]:
+        """(smallest pair distance in metres, the two part names) at q."""
+        distances = self.pair_distances(q)
+        index = int(np.argmin(distances))
+        return float(distances[index]), *self.pair_names[index]
+
+    def check_path(self, path) -> PathCheck:
+        """Conservative advancement along `path` (start, end, position(u), speed_bound(u)); see the module doc."""
+        u, evaluations, smallest, smallest_at = path.start, 0, np.inf, path.start
+        while True:
+            distances = self.group_distances(path.position(u))
+            evaluations += 1
+            if distances.min() < smallest:
+                smallest, smallest_at = float(distances.min()), float(u)
+            slack = distances - self.clearance_m
+            if slack.min() < self.advance_slack_m:
+                return PathCheck(False, smallest, smallest_at, float(u), evaluations)
+            if u >= path.end:
+                return PathCheck(True, smallest, smallest_at, None, evaluations)
+            speed, valid_until = path.speed_bound(u)
+            rate = self.group_levers @ speed
+            moving = rate > 0
+            step = float(np.min(slack[moving] / rate[moving])) if moving.any() else np.inf
+            u = min(u + step, valid_until, path.end)
+
+    def segment_is_free(self, q_a, q_b) -> bool:
+        """True when the straight joint-space segment q_a -> q_b keeps the clearance everywhere."""
+        return self.is_free(q_b) and self.check_path(LinearPath(q_a, q_b)).free
+
+
+def _chain_model(dh: DHParameters):
+    """A pinocchio model of the DH chain and, per DH frame 1..6, (joint id, placement of the frame on the joint)."""
+    model = pin.Model()
+    parent, placement = 0, pin.SE3.Identity()
+    link_frames = {}
+    for i in range(6):
+        offset = pin.SE3(pin.utils.rotate("z", dh.theta_offset[i]), np.zeros(3))
+        parent = model.addJoint(parent, pin.JointModelRZ(), placement * offset, f"joint_{i + 1}")
+        placement = pin.SE3(pin.utils.rotate("x", dh.alpha[i]), np.array([dh.a[i], 0.0, dh.d[i]]))
+        link_frames[i + 1] = (parent, placement)
+    return model, link_frames
+
+
+def _placement(link_frames, part: RobotPart):
+    """(pinocchio joint id, placement on it) of a part attached to DH frame `part.link`."""
+    if part.link == 0:
+        return 0, pin.SE3(part.shape.T_frame_shape)
+    joint, frame = link_frames[part.link]
+    return joint, frame * pin.SE3(part.shape.T_frame_shape)
+
+
+def _lever_arms(dh: DHParameters, part: RobotPart) -> np.ndarray:
+    """Per joint i, a bound (m) on the distance from joint i's axis to any point of the part (0 if i does not move
+    it): the DH hops from frame i-1 to the part's frame plus the part's reach in that frame."""
+    hops = np.hypot(dh.a, dh.d)
+    lever = np.zeros(6)
+    for i in range(part.link):
+        lever[i] = hops[i:part.link].sum() + part.shape.reach()
+    return lever

@@ -1,0 +1,148 @@
+"""The grasp motion for one tube: approach above it, straight vertical descent, close, straight lift, retreat.
+
+Each arm segment is a checked spline with time-optimal timing. The approach and the retreat are RRT-Connect
+plans; the descent and the lift are Cartesian lines (IK every 5 mm, spline through them, TCP line deviation
+checked). After the close, the tube moves with the flange: it is checked against everything, except during the
+lift against the rack it slides out of and the table below it (the lift only moves it away from both).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from calib.transforms import invert, make_transform
+from grasp.kinematics.ur_kinematics import URKinematics
+from grasp.motion.cartesian import LineFailed, line_deviation_m, line_waypoints
+from grasp.motion.planner import MotionPlan, PlanOptions
+from grasp.motion.pose_planning import free_goals, make_planner
+from grasp.motion.scene import Scene, Tube
+from grasp.motion.timing import MotionLimits
+
+# Tool z pointing down, tool y (the closing direction) along -y of the base: the fingers close across the rows.
+R_BASE_TOOL_DOWN = np.diag([1.0, -1.0, -1.0])
+LINE_SAMPLES = 200
+
+
+@dataclass(frozen=True)
+class GraspOptions:
+    """Grasp geometry and timing: TCP depth below the tube top, approach and lift heights (m), dwell for the close
+    (s), largest allowed TCP deviation from the vertical lines (m), and the joint planner's options."""
+
+    grip_below_top_m: float = 0.015
+    approach_height_m: float = 0.10
+    lift_height_m: float = 0.12
+    close_dwell_s: float = 0.5
+    line_tolerance_m: float = 0.0005
+    plan: PlanOptions = field(default_factory=PlanOptions)
+
+
+@dataclass
+class GraspPlan:
+    """Segments in order, as (name, MotionPlan) for arm motions or (name, dwell seconds) for the close."""
+
+    ok: bool
+    reason: str
+    segments: list = field(default_factory=list)
+
+    @property
+    def duration_s(self) -> float:
+        """Total time (s) of all segments."""
+        return float(sum(s.duration_s if isinstance(s, MotionPlan) else s for _, s in self.segments))
+
+    @property
+    def min_clearance_m(self) -> float:
+        """Smallest clearance (m) found along the arm segments."""
+        return min(s.min_clearance_m for _, s in self.segments if isinstance(s, MotionPlan))
+
+    def samples(self, rate_hz: float) -> tuple[np.ndarray, list]:
+        """The whole grasp as one servoJ stream [t, q1..q6] at rate_hz, and its events [(t, "close")]."""
+        rows, events, offset = [], [], 0.0
+        for name, segment in self.segments:
+            if isinstance(segment, MotionPlan):
+                part = segment.trajectory.samples(rate_hz)
+            else:
+                events.append((float(offset), name))
+                hold = int(np.ceil(segment * rate_hz))
+                part = np.column_stack([np.arange(hold + 1) / rate_hz, np.repeat(rows[-1][-1:, 1:], hold + 1, 0)])
+            part = part.copy()
+            part[:, 0] += offset
+            rows.append(part if not rows else part[1:])
+            offset = part[-1, 0]
+        return np.vstack(rows), events
+
+
+def grasp_pose(tube: Tube, grip_below_top_m: float) -> np.ndarray:
+    """T_base_tcp for grasping the tube: TCP on its axis `grip_below_top_m` below its top, tool pointing down."""
+    return make_transform(R_BASE_TOOL_DOWN, (tube.x, tube.y, tube.top_z - grip_below_top_m))
+
+
+def raised(T, height_m: float) -> np.ndarray:
+    """T moved up by height_m along the base z axis."""
+    out = T.copy()
+    out[2, 3] += height_m
+    return out
+
+
+def plan_grasp(scene: Scene, kinematics: URKinematics, tube_name: str, q_start, q_retreat=None,
+               options: GraspOptions = GraspOptions(), motion_limits: MotionLimits | None = None) -> GraspPlan:
+    """Plan the full grasp of `tube_name` from q_start (rad), retreating to q_retreat (default q_start).
+
+    `kinematics` must carry the gripper's TCP (scene.gripper.T_flange_tcp()).
+    """
+    q_start = np.asarray(q_start, dtype=np.float64)
+    q_retreat = q_start if q_retreat is None else np.asarray(q_retreat, dtype=np.float64)
+    tube = scene.tube(tube_name)
+    T_grasp = grasp_pose(tube, options.grip_below_top_m)
+    T_approach, T_lifted = raised(T_grasp, options.approach_height_m), raised(T_grasp, options.lift_height_m)
+    free = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits)
+    goals = free_goals(kinematics, free.checker, T_approach, q_start)
+    if len(goals) == 0:
+        return GraspPlan(False, "no collision-free IK solution above the tube")
+    descent, q_approach, reason = None, None, "no approach configuration with a continuous descent"
+    for q_approach in goals:
+        try:
+            descent = line_waypoints(kinematics, T_approach, T_grasp, q_approach)
+            break
+        except LineFailed as exc:
+            reason = f"descent: {exc}"
+    if descent is None:
+        return GraspPlan(False, reason)
+    segments = []
+    approach = free.plan(q_start, q_approach)
+    if not _add(segments, "approach", approach):
+        return GraspPlan(False, f"approach: {approach.reason}", segments)
+    down = free.time_path(descent, q_approach)
+    if not _add(segments, "descent", down) or not _straight(kinematics, down, T_approach, T_grasp, options):
+        return GraspPlan(False, f"descent: {down.reason or 'TCP leaves the vertical line'}", segments)
+    segments.append(("close", options.close_dwell_s))
+    q_grasp = down.q_goal
+    held = tube.shape().moved(invert(kinematics.forward(q_grasp) @ invert(kinematics.T_flange_tcp)))
+    world = dict(held=held, held_tube=tube.name, gripper_gap_m=2 * tube.radius)
+    lifting = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits,
+                           ignored_pairs=[(tube.name, "rack"), (tube.name, "table")], **world)
+    try:
+        up = lifting.time_path(line_waypoints(kinematics, T_grasp, T_lifted, q_grasp), q_grasp)
+    except LineFailed as exc:
+        return GraspPlan(False, f"lift: {exc}", segments)
+    if not _add(segments, "lift", up) or not _straight(kinematics, up, T_grasp, T_lifted, options):
+        return GraspPlan(False, f"lift: {up.reason or 'TCP leaves the vertical line'}", segments)
+    carrying = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits, **world)
+    retreat = carrying.plan(up.q_goal, q_retreat)
+    if not _add(segments, "retreat", retreat):
+        return GraspPlan(False, f"retreat: {retreat.reason}", segments)
+    return GraspPlan(True, "", segments)
+
+
+def _add(segments, name, plan: MotionPlan) -> bool:
+    """Append (name, plan) when the plan succeeded; tell whether it did."""
+    if plan.ok:
+        segments.append((name, plan))
+    return plan.ok
+
+
+def _straight(kinematics, plan: MotionPlan, T_from, T_to, options: GraspOptions) -> bool:
+    """True when the TCP along the planned spline stays within the line tolerance (m)."""
+    u = np.linspace(plan.spline.start, plan.spline.end, LINE_SAMPLES)
+    return line_deviation_m(kinematics, plan.spline.position(u), T_from, T_to) <= options.line_tolerance_m

@@ -1,0 +1,104 @@
+"""The grasp motion in the default cell: approach, vertical descent, close, lift with the tube, retreat."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from calib.transforms import invert, make_transform
+from grasp.kinematics import URKinematics
+from grasp.motion.cartesian import line_deviation_m
+from grasp.motion.cell import cell_checker
+from grasp.motion.grasp_motion import GraspOptions, grasp_pose, plan_grasp, raised
+from grasp.motion.planner import MotionPlan
+from grasp.motion.pose_planning import free_goals, make_planner
+from grasp.motion.scene import default_scene
+
+TOOL_DOWN = np.diag([1.0, -1.0, -1.0])
+
+
+@pytest.fixture(scope="module")
+def cell():
+    scene = default_scene()
+    kinematics = URKinematics(T_flange_tcp=scene.gripper.T_flange_tcp())
+    checker = make_planner(scene, kinematics).checker
+    q_start = free_goals(kinematics, checker, make_transform(TOOL_DOWN, [0.3, -0.35, 0.35]),
+                         np.array([2.4, -1.4, 1.9, -2.1, -1.57, 0.0]))[0]
+    return scene, kinematics, q_start
+
+
+@pytest.fixture(scope="module")
+def grasp(cell):
+    scene, kinematics, q_start = cell
+    return plan_grasp(scene, kinematics, "tube_7", q_start)
+
+
+def test_grasp_has_the_five_phases(grasp):
+    assert grasp.ok, grasp.reason
+    assert [name for name, _ in grasp.segments] == ["approach", "descent", "close", "lift", "retreat"]
+    assert grasp.min_clearance_m >= default_scene().clearance_m
+
+
+def test_descent_and_lift_are_vertical_lines_over_the_tube(cell, grasp):
+    scene, kinematics, _ = cell
+    tube = scene.tube("tube_7")
+    options = GraspOptions()
+    T_grasp = grasp_pose(tube, options.grip_below_top_m)
+    segments = dict(grasp.segments)
+    for name, T_from, T_to in (("descent", raised(T_grasp, options.approach_height_m), T_grasp),
+                               ("lift", T_grasp, raised(T_grasp, options.lift_height_m))):
+        plan = segments[name]
+        q = plan.trajectory.samples(125.0)[:, 1:]
+        tcp = kinematics.forward(q)
+        assert line_deviation_m(kinematics, q, T_from, T_to) < 5e-4
+        assert np.abs(tcp[:, :2, 3] - [tube.x, tube.y]).max() < 5e-4
+        assert np.abs(tcp[:, :3, :3] - TOOL_DOWN).max() < 1e-3
+        heights = tcp[:, 2, 3]
+        assert np.all(np.diff(heights) <= 1e-9) if name == "descent" else np.all(np.diff(heights) >= -1e-9)
+        assert np.abs(tcp[-1] - T_to).max() < 1e-9
+
+
+def test_neighbouring_tubes_keep_the_clearance_during_the_descent(cell, grasp):
+    scene, _, _ = cell
+    checker = cell_checker(scene)
+    descent = dict(grasp.segments)["descent"]
+    u = np.linspace(descent.spline.start, descent.spline.end, 300)
+    closest = [checker.closest_pair(q) for q in descent.spline.position(u)]
+    assert min(c[0] for c in closest) >= scene.clearance_m
+    # At the bottom the open fingers straddle the target tube: it is the nearest object, not a neighbour.
+    assert "tube_7" in closest[-1][1:]
+
+
+def test_the_held_tube_moves_with_the_flange(cell, grasp):
+    scene, kinematics, _ = cell
+    tube = scene.tube("tube_7")
+    q_grasp = dict(grasp.segments)["descent"].q_goal
+    held = tube.shape().moved(invert(kinematics.forward(q_grasp) @ invert(kinematics.T_flange_tcp)))
+    carrying = cell_checker(scene, held=held, held_tube=tube.name, gripper_gap_m=2 * tube.radius)
+    empty = cell_checker(scene, held_tube=tube.name, gripper_gap_m=2 * tube.radius)
+    # Lowered onto the table, the hanging tube hits it while the empty gripper still clears it.
+    low = make_transform(TOOL_DOWN, [0.3, -0.35, 0.09])
+    q_low = kinematics.ik_closest(low, q_grasp)
+    assert empty.is_free(q_low) and not carrying.is_free(q_low)
+    retreat = dict(grasp.segments)["retreat"]
+    u = np.linspace(retreat.spline.start, retreat.spline.end, 200)
+    assert min(carrying.pair_distances(q).min() for q in retreat.spline.position(u)) >= scene.clearance_m
+
+
+def test_servo_stream_is_continuous_and_holds_during_the_close(grasp):
+    samples, events = grasp.samples(125.0)
+    assert len(events) == 1 and events[0][1] == "close"
+    assert np.allclose(np.diff(samples[:, 0]), 1 / 125.0)
+    assert samples[-1, 0] == pytest.approx(grasp.duration_s, abs=5 * (1 / 125.0))
+    step = np.abs(np.diff(samples[:, 1:], axis=0)).max()
+    assert step <= np.pi / 125.0 * 1.02
+    during = samples[(samples[:, 0] >= events[0][0]) & (samples[:, 0] <= events[0][0] + 0.5)]
+    assert np.ptp(during[:, 1:], axis=0).max() < 1e-12
+
+
+def test_every_tube_of_the_rack_can_be_grasped(cell):
+    scene, kinematics, q_start = cell
+    for tube in scene.tubes:
+        plan = plan_grasp(scene, kinematics, tube.name, q_start)
+        assert plan.ok, (tube.name, plan.reason)
+        assert all(isinstance(s, MotionPlan) for name, s in plan.segments if name != "close")
