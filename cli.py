@@ -385,6 +385,8 @@ def cmd_tube_scenes(args) -> int:
     from sim.tube_scenes import generate_tube_scenes
 
     width, height = _size_px(args.size)
+    if args.count < 1:
+        raise InputError(f"--count must be at least 1 (got {args.count})")
     prefixes = generate_tube_scenes(args.out, args.count, args.seed, (width, height))
     print(f"wrote {len(prefixes)} scenes ({width}x{height} px, seed {args.seed}) to {args.out}")
     return 0

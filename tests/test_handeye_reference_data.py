@@ -6,7 +6,6 @@ import json
 
 import cv2
 import numpy as np
-import pytest
 import yaml
 
 from calib.handeye.closed_form import compare_methods

@@ -47,5 +47,3 @@ def compare_methods(A_list, C_list) -> dict:
 def board_from_x(A_list, X, C_list) -> np.ndarray:
     """The mean Y given X: the board (eye-in-hand) or flange-board (eye-to-hand) pose."""
     return consistency(A_list, X, C_list)["Y"]
-
-__all__ = ["METHODS", "solve_closed_form", "compare_methods", "board_from_x", "invert"]

@@ -1,0 +1,1 @@
+"""The DH Robotics PGI gripper over Modbus RTU (pymodbus): `grasp.gripper.pgi.PgiGripper`."""

@@ -1,0 +1,306 @@
+"""The child process that holds the ur_rtde interfaces (their constructors can block forever holding the GIL).
+
+The parent sends requests over a pipe and waits with a deadline; this process answers each one. A monitor
+thread samples the receive interface every millisecond and records the first fault (protective or emergency
+stop, lost connection, stopped program, stalled stream); moves and streams check it every cycle, stop sending
+at once and answer with the fault. ur_rtde's own reconnect-and-reupload after a dropped connection is never
+relied on: after a fault the link is dead and the parent reconnects.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+from contextlib import contextmanager
+
+import numpy as np
+
+STATE_VARIABLES = ["timestamp", "target_q", "actual_q", "actual_qd", "actual_TCP_pose", "robot_mode", "safety_mode",
+                   "runtime_state", "robot_status_bits", "safety_status_bits", "actual_digital_output_bits",
+                   "standard_analog_output0", "speed_scaling"]
+PROTECTIVE_BIT, EMERGENCY_BIT, RUNTIME_PLAYING = 2, 7, 2
+
+
+@contextmanager
+def realtime_priority(priority: int):
+    """Run the calling thread SCHED_FIFO at `priority` inside the block (no change when 0 or not permitted)."""
+    if priority <= 0:
+        yield
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except PermissionError:
+        yield
+        return
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+class Fault(Exception):
+    """A fault seen by the worker: the error class name for the parent, a message, and the detection delay."""
+
+    def __init__(self, kind: str, message: str, detected_after_s: float | None = None):
+        super().__init__(message)
+        self.kind, self.detected_after_s = kind, detected_after_s
+
+
+class Monitor:
+    """Samples the receive interface and the control connection; remembers the first fault and when it began."""
+
+    def __init__(self, receive, control, stream_timeout_s: float):
+        self.receive, self.control, self.stream_timeout_s = receive, control, stream_timeout_s
+        self.fault: Fault | None = None
+        self.last_timestamp = receive.getTimestamp()
+        self.last_change = time.perf_counter()
+        self.stopping = threading.Event()
+        self.sampling = threading.Event()
+        self.sampling.set()
+        self.lock = threading.Lock()
+        self.thread = threading.Thread(target=self._run, name="monitor", daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while not self.stopping.wait(0.001):
+            if not self.sampling.wait(0.05):
+                continue
+            if self.sample() is not None:
+                return
+
+    @contextmanager
+    def by_caller(self):
+        """Inside the block the caller samples every cycle itself and the thread stays idle (no GIL contention)."""
+        self.sampling.clear()
+        try:
+            yield
+        finally:
+            self.sampling.set()
+
+    def sample(self) -> Fault | None:
+        """Check once; returns the recorded fault (the first one seen), if any."""
+        with self.lock:
+            if self.fault is None:
+                self.fault = self._check(time.perf_counter())
+            return self.fault
+
+    def _check(self, now: float) -> Fault | None:
+        r = self.receive
+        if not r.isConnected() or not self.control.isConnected():
+            return Fault("ConnectionLost", "the RTDE connection to the controller closed")
+        bits = r.getSafetyStatusBits()
+        if bits & (1 << EMERGENCY_BIT):
+            return Fault("EmergencyStop", "the controller reports an emergency stop")
+        if bits & (1 << PROTECTIVE_BIT):
+            return Fault("ProtectiveStop", "the controller reports a protective stop")
+        if r.getRuntimeState() != RUNTIME_PLAYING:
+            return Fault("ProgramStopped", f"the control program stopped (runtime state {r.getRuntimeState()})")
+        timestamp = r.getTimestamp()
+        if timestamp != self.last_timestamp:
+            self.last_timestamp, self.last_change = timestamp, now
+        elif now - self.last_change > self.stream_timeout_s:
+            return Fault("StreamDelayed", f"no RTDE data package for {now - self.last_change:.3f} s",
+                         detected_after_s=now - self.last_change)
+        return None
+
+    def raise_if_faulted(self) -> None:
+        """Raise the recorded fault (checking once more first)."""
+        fault = self.sample()
+        if fault is not None:
+            raise fault
+
+    def stop(self) -> None:
+        """Stop sampling."""
+        self.stopping.set()
+        self.thread.join(timeout=1.0)
+
+
+class RobotSession:
+    """The ur_rtde interfaces of one connection and the operations the parent may request."""
+
+    def __init__(self, host: str, stream_timeout_s: float):
+        import rtde_control
+        import rtde_receive
+
+        self.host = host
+        self.receive = rtde_receive.RTDEReceiveInterface(host, -1.0, STATE_VARIABLES)
+        self.control = rtde_control.RTDEControlInterface(host)
+        self.io = None
+        self.tcp_offset = self.control.getTCPOffset()
+        self.monitor = Monitor(self.receive, self.control, stream_timeout_s)
+
+    def _checked(self, ok: bool, what: str):
+        self.monitor.raise_if_faulted()
+        if not ok:
+            raise Fault("CommandFailed", f"the controller did not carry out {what}")
+
+    def state(self) -> dict:
+        """The streamed state (SI units) plus the TCP offset; raises a recorded fault first."""
+        r = self.receive
+        self.monitor.raise_if_faulted()
+        return {
+            "timestamp_s": r.getTimestamp(), "q_rad": r.getActualQ(), "target_q_rad": r.getTargetQ(),
+            "qd_rad_s": r.getActualQd(), "tcp_pose": r.getActualTCPPose(), "robot_mode": r.getRobotMode(),
+            "safety_mode": r.getSafetyMode(), "runtime_state": r.getRuntimeState(),
+            "robot_status_bits": r.getRobotStatus(), "safety_status_bits": r.getSafetyStatusBits(),
+            "digital_output_bits": r.getActualDigitalOutputBits(),
+            "analog_output_0": r.getStandardAnalogOutput0(), "speed_scaling": r.getSpeedScaling(),
+            "tcp_offset": list(self.tcp_offset),
+        }
+
+    def set_tcp(self, pose) -> dict:
+        """setTcp: the TCP offset from the flange [x, y, z, rx, ry, rz] (m, rad)."""
+        self._checked(self.control.setTcp(list(pose)), "setTcp")
+        self.tcp_offset = list(pose)
+        return {}
+
+    def set_payload(self, mass_kg: float, cog_m) -> dict:
+        """setPayload: mass (kg) and centre of gravity in the flange frame (m)."""
+        self._checked(self.control.setPayload(mass_kg, list(cog_m)), "setPayload")
+        return {}
+
+    def _wait_async(self, what: str, timeout_s: float) -> float:
+        """Poll an async move every millisecond until it finishes; on a fault stop sending and raise it."""
+        started = time.perf_counter()
+        deadline = started + timeout_s
+        while True:
+            fault = self.monitor.sample()
+            if fault is not None:
+                self._stop_after_fault(fault)
+                raise fault
+            if not self.control.getAsyncOperationProgressEx().isAsyncOperationRunning():
+                return time.perf_counter() - started
+            if time.perf_counter() > deadline:
+                self.control.stopJ(2.0, False)
+                raise Fault("CommandFailed", f"{what} did not finish within {timeout_s:g} s")
+            time.sleep(0.001)
+
+    def _stop_after_fault(self, fault: Fault) -> None:
+        """After a safety or program fault nothing can be commanded; after a stalled stream ask for a stop
+        from a helper thread (ur_rtde waits for the controller's answer), without waiting for it."""
+        if fault.kind == "StreamDelayed":
+            threading.Thread(target=self.control.stopJ, args=(2.0, True), daemon=True).start()
+
+    def move_j(self, q, speed: float, acceleration: float, timeout_s: float) -> dict:
+        """moveJ to q (rad); returns the duration and the final joint error."""
+        self.monitor.raise_if_faulted()
+        self._checked(self.control.moveJ(list(q), speed, acceleration, True), "moveJ")
+        duration = self._wait_async("moveJ", timeout_s)
+        self.monitor.raise_if_faulted()
+        return {"duration_s": duration, "q_rad": self.receive.getActualQ()}
+
+    def move_l(self, pose, speed: float, acceleration: float, timeout_s: float) -> dict:
+        """moveL to a TCP pose [x, y, z, rx, ry, rz] (m, rad)."""
+        self.monitor.raise_if_faulted()
+        self._checked(self.control.moveL(list(pose), speed, acceleration, True), "moveL")
+        duration = self._wait_async("moveL", timeout_s)
+        self.monitor.raise_if_faulted()
+        return {"duration_s": duration, "tcp_pose": self.receive.getActualTCPPose()}
+
+    def move_j_blocking(self, q, speed: float, acceleration: float) -> dict:
+        """A plain synchronous ur_rtde moveJ (the bench's reference for the round-trip latency)."""
+        started = time.perf_counter()
+        self._checked(self.control.moveJ(list(q), speed, acceleration, False), "moveJ")
+        return {"duration_s": time.perf_counter() - started}
+
+    def servo_stream(self, q_samples, dt_s: float, lookahead_s: float, gain: float, deceleration: float,
+                     rt_priority: int = 0) -> dict:
+        """Send one servoJ per cycle on an absolute schedule (sleep, then spin the last 0.3 ms), phased half a
+        period after the controller's data packages.
+
+        With rt_priority > 0 the streaming thread runs SCHED_FIFO at that priority for the stream (needs the
+        privilege; silently unchanged without it). Returns each send's lateness against its deadline (s). On a
+        fault the stream stops at once (the controller holds the last target) and the fault is raised.
+        """
+        with realtime_priority(rt_priority), self.monitor.by_caller():
+            return self._servo_stream(q_samples, dt_s, lookahead_s, gain, deceleration)
+
+    def _controller_phase(self, dt_s: float) -> float:
+        """Local time (perf_counter) half a period after a fresh data package: sends scheduled at this phase
+        land mid-cycle, so send jitter below half a period never gives the controller two targets, or none,
+        in one cycle."""
+        first = self.receive.getTimestamp()
+        deadline = time.perf_counter() + 5 * dt_s
+        while self.receive.getTimestamp() == first and time.perf_counter() < deadline:
+            time.sleep(0.0001)
+        return time.perf_counter() + 0.5 * dt_s
+
+    def _servo_stream(self, q_samples, dt_s: float, lookahead_s: float, gain: float, deceleration: float) -> dict:
+        control = self.control
+        lateness = np.empty(len(q_samples))
+        start = self._controller_phase(dt_s) + dt_s
+        for index, q in enumerate(q_samples):
+            deadline = start + index * dt_s
+            pause = deadline - time.perf_counter() - 0.0003
+            if pause > 0:
+                time.sleep(pause)
+            while time.perf_counter() < deadline:
+                pass
+            fault = self.monitor.sample()
+            if fault is not None:
+                raise fault
+            control.servoJ(q, 0.0, 0.0, dt_s, lookahead_s, gain)
+            lateness[index] = time.perf_counter() - deadline
+        self._checked(control.servoStop(deceleration), "servoStop")
+        return {"lateness_s": lateness.tolist(), "q_rad": self.receive.getActualQ()}
+
+    def stop(self, deceleration: float) -> dict:
+        """stopJ (synchronous; it returns nothing in ur_rtde 1.6): decelerate to rest."""
+        self.control.stopJ(deceleration, False)
+        self.monitor.raise_if_faulted()
+        return {}
+
+    def io_call(self, method: str, args: list) -> dict:
+        """One RTDEIOInterface call (the interface is built on first use)."""
+        if self.io is None:
+            import rtde_io
+
+            self.io = rtde_io.RTDEIOInterface(self.host)
+        self._checked(getattr(self.io, method)(*args), method)
+        return {}
+
+    def forward_kinematics(self) -> dict:
+        """The controller's own FK of the current q with the active TCP (getForwardKinematics())."""
+        return {"tcp_pose": self.control.getForwardKinematics()}
+
+    def close(self) -> None:
+        """Stop the control script and disconnect everything."""
+        self.monitor.stop()
+        if self.monitor.fault is None:
+            self.control.stopScript()
+        for interface in (self.io, self.control, self.receive):
+            if interface is not None:
+                interface.disconnect()
+
+
+def serve(connection, host: str, stream_timeout_s: float) -> None:
+    """Worker main: connect, then answer requests until `close` or the pipe ends."""
+    sys.setswitchinterval(0.0005)
+    try:
+        session = RobotSession(host, stream_timeout_s)
+    except Exception as exc:  # ur_rtde raises RuntimeError with its own message
+        connection.send({"ok": False, "kind": "ConnectFailed", "message": f"ur_rtde could not connect: {exc}"})
+        return
+    connection.send({"ok": True, "result": {}})
+    operations = {"state": session.state, "move_j": session.move_j, "move_l": session.move_l,
+                  "move_j_blocking": session.move_j_blocking, "servo_stream": session.servo_stream,
+                  "stop": session.stop, "io_call": session.io_call, "set_tcp": session.set_tcp,
+                  "set_payload": session.set_payload, "forward_kinematics": session.forward_kinematics}
+    while True:
+        try:
+            request = connection.recv()
+        except EOFError:
+            break
+        if request["op"] == "close":
+            session.close()
+            connection.send({"ok": True, "result": {}})
+            break
+        try:
+            connection.send({"ok": True, "result": operations[request["op"]](**request.get("args", {}))})
+        except Fault as fault:
+            connection.send({"ok": False, "kind": fault.kind, "message": str(fault),
+                             "detected_after_s": fault.detected_after_s})
+        except RuntimeError as exc:
+            connection.send({"ok": False, "kind": "CommandFailed", "message": str(exc)})

@@ -1,0 +1,142 @@
+"""A small threaded TCP server: one accept loop, one thread per connection, every blocking call with a timeout.
+
+Each emulator port (RTDE, dashboard, script, fault control) is one of these with its own connection handler.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+
+POLL_S = 0.05
+
+
+class TcpServer:
+    """Listens on (host, port) and runs `handler(server, sock)` in a thread per accepted connection.
+
+    `on_close(sock)`, when given, runs as soon as a connection is closed from either side.
+    """
+
+    def __init__(self, host: str, port: int, handler, name: str, on_close=None):
+        self.host, self.port, self.handler, self.name, self.on_close = host, port, handler, name, on_close
+        self.stopping = threading.Event()
+        self.connections: set[socket.socket] = set()
+        self.lock = threading.Lock()
+        self.listener = socket.create_server((host, port), reuse_port=False, backlog=16)
+        self.listener.settimeout(POLL_S)
+        self.thread = threading.Thread(target=self._accept_loop, name=f"{name}-accept", daemon=True)
+
+    def start(self) -> "TcpServer":
+        """Start accepting."""
+        self.thread.start()
+        return self
+
+    def _accept_loop(self) -> None:
+        while not self.stopping.is_set():
+            try:
+                sock, _ = self.listener.accept()
+            except (socket.timeout, OSError):
+                continue
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            sock.settimeout(POLL_S)
+            with self.lock:
+                self.connections.add(sock)
+            threading.Thread(target=self._serve, args=(sock,), name=f"{self.name}-conn", daemon=True).start()
+
+    def _serve(self, sock: socket.socket) -> None:
+        try:
+            self.handler(self, sock)
+        except (OSError, ConnectionError):
+            pass
+        finally:
+            self.forget(sock)
+
+    def forget(self, sock: socket.socket) -> None:
+        """Close one connection and stop tracking it."""
+        with self.lock:
+            known = sock in self.connections
+            self.connections.discard(sock)
+        if known and self.on_close is not None:
+            self.on_close(sock)
+        try:
+            sock.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
+        sock.close()
+
+    def drop_all(self) -> int:
+        """Close every open connection (the listener stays up); returns how many were closed."""
+        with self.lock:
+            open_connections = list(self.connections)
+        for sock in open_connections:
+            self.forget(sock)
+        return len(open_connections)
+
+    def stop(self) -> None:
+        """Stop accepting, close the listener and every connection."""
+        self.stopping.set()
+        self.listener.close()
+        self.drop_all()
+        self.thread.join(timeout=2 * POLL_S + 1)
+
+
+def read_lines(server: TcpServer, sock: socket.socket):
+    """Yield text lines (without the newline) from a connection until it closes or the server stops."""
+    buffer = b""
+    while not server.stopping.is_set():
+        try:
+            chunk = sock.recv(4096)
+        except socket.timeout:
+            continue
+        if not chunk:
+            return
+        buffer += chunk
+        while b"\n" in buffer:
+            line, buffer = buffer.split(b"\n", 1)
+            yield line.decode("utf-8", "replace").rstrip("\r")
+
+
+class JsonLineClient:
+    """Client of a JSON-lines control port (one request line, one reply line); every call bounded by `timeout_s`."""
+
+    def __init__(self, host: str, port: int, timeout_s: float = 2.0):
+        self.sock = socket.create_connection((host, port), timeout=timeout_s)
+        self.sock.settimeout(timeout_s)
+        self.buffer = b""
+
+    def request(self, message: dict) -> dict:
+        """Send one request; returns the reply, ValueError when the server refused it."""
+        self.sock.sendall((json.dumps(message) + "\n").encode())
+        while b"\n" not in self.buffer:
+            chunk = self.sock.recv(65536)
+            if not chunk:
+                raise ConnectionError("the control port closed")
+            self.buffer += chunk
+        line, self.buffer = self.buffer.split(b"\n", 1)
+        reply = json.loads(line)
+        if not reply.get("ok"):
+            raise ValueError(reply.get("error", "request refused"))
+        return reply
+
+    def close(self) -> None:
+        """Close the connection."""
+        self.sock.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def serve_json_lines(server: TcpServer, sock: socket.socket, apply) -> None:
+    """Answer JSON-lines requests with `apply(request) -> reply dict` until the connection closes."""
+    for line in read_lines(server, sock):
+        if not line.strip():
+            continue
+        try:
+            reply = apply(json.loads(line))
+        except (ValueError, KeyError, TypeError) as exc:
+            reply = {"ok": False, "error": str(exc)}
+        sock.sendall((json.dumps(reply) + "\n").encode())

@@ -1,0 +1,160 @@
+"""Faults through the driver (RobotLink, ur_rtde in its worker process) against the emulator process.
+
+Each fault is injected through the emulator's fault port while the driver moves or streams; the driver must
+raise the matching typed error within 0.5 s and stop sending. Connection failures must come back as clear
+errors within the timeout.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from grasp.robot import errors
+from grasp.robot.link import RobotLink
+from sim.ur_emulator.launch import start_emulator_process
+
+READY_Q = [0.2, -1.4, 1.4, -1.5, -1.5, 0.3]
+REPORT_WITHIN_S = 0.5
+
+
+@pytest.fixture
+def emulator(request):
+    """A fresh e-Series emulator on the loopback address given as the (indirect) parameter."""
+    process = start_emulator_process(request.param, "5.11")
+    yield process
+    process.stop()
+
+
+def _inject_later(emulator, delay_s: float, fault: str, **parameters) -> dict:
+    """Inject a fault from a timer thread; the returned dict gets the injection time (perf_counter)."""
+    record = {}
+    client = emulator.faults()
+
+    def fire():
+        record["at"] = time.perf_counter()
+        client.inject(fault, **parameters)
+        client.close()
+
+    threading.Timer(delay_s, fire).start()
+    return record
+
+
+def _sine_trajectory(q0, seconds: float):
+    times = np.linspace(0.0, seconds, int(seconds * 500) + 1)
+    offset = 0.2 * (1 - np.cos(2 * np.pi * times / seconds)) / 2
+    return times, np.asarray(q0) + np.outer(offset, [1, 0, 0, 0, 0, 0])
+
+
+def _assert_stopped_sending(emulator):
+    with emulator.faults() as faults:
+        first = faults.status()["stats"]["servo_commands"]
+        time.sleep(0.2)
+        second = faults.status()
+    assert second["stats"]["servo_commands"] == first
+    assert max(abs(v) for v in second["qd"]) < 1e-6
+
+
+def _stream_until_fault(emulator, fault: str, expected, **parameters):
+    link = RobotLink(emulator.host, timeout_s=10).connect()
+    try:
+        times, q = _sine_trajectory(link.state().q_rad, 3.0)
+        record = _inject_later(emulator, 0.6, fault, **parameters)
+        with pytest.raises(expected) as caught:
+            link.servo_trajectory(times, q)
+        raised_at = time.perf_counter()
+        assert raised_at - record["at"] < REPORT_WITHIN_S, raised_at - record["at"]
+        with pytest.raises(errors.LinkFaulted):
+            link.state()
+    finally:
+        link.close()
+    return caught.value
+
+
+@pytest.mark.parametrize("emulator", ["127.0.0.21"], indirect=True)
+def test_protective_stop_during_servo_stream(emulator):
+    _stream_until_fault(emulator, "protective_stop", errors.ProtectiveStop)
+    _assert_stopped_sending(emulator)
+
+
+@pytest.mark.parametrize("emulator", ["127.0.0.22"], indirect=True)
+def test_emergency_stop_during_movej(emulator):
+    link = RobotLink(emulator.host).connect()
+    try:
+        record = _inject_later(emulator, 0.3, "emergency_stop")
+        with pytest.raises(errors.EmergencyStop):
+            link.move_j([READY_Q[0] + 0.8, *READY_Q[1:]], 0.5, 0.5)
+        assert time.perf_counter() - record["at"] < REPORT_WITHIN_S
+    finally:
+        link.close()
+    with emulator.faults() as faults:
+        status = faults.status()
+    assert not status["moving"] and status["robot_mode"] == 3
+
+
+@pytest.mark.parametrize("emulator", ["127.0.0.23"], indirect=True)
+def test_dropped_connection_during_servo_stream(emulator):
+    _stream_until_fault(emulator, "drop_connection", errors.ConnectionLost)
+    _assert_stopped_sending(emulator)
+
+
+@pytest.mark.parametrize("emulator", ["127.0.0.24"], indirect=True)
+def test_stopped_program_during_movel(emulator):
+    link = RobotLink(emulator.host).connect()
+    try:
+        goal = link.state().tcp_pose
+        goal[2] += 0.15
+        record = _inject_later(emulator, 0.3, "stop_program")
+        with pytest.raises(errors.ProgramStopped):
+            link.move_l(goal, 0.1, 0.5)
+        assert time.perf_counter() - record["at"] < REPORT_WITHIN_S
+    finally:
+        link.close()
+    with emulator.faults() as faults:
+        assert not faults.status()["moving"]
+
+
+@pytest.mark.parametrize("emulator", ["127.0.0.25"], indirect=True)
+def test_delayed_stream_during_servo_stream(emulator):
+    fault = _stream_until_fault(emulator, "delay_stream", errors.StreamDelayed, seconds=1.5)
+    assert fault.detected_after_s < REPORT_WITHIN_S
+    time.sleep(1.5)
+    _assert_stopped_sending(emulator)
+
+
+@pytest.mark.parametrize("emulator", ["127.0.0.26"], indirect=True)
+@pytest.mark.parametrize("stage", ["accept", "setup"])
+def test_stalled_handshake_times_out(emulator, stage):
+    with emulator.faults() as faults:
+        faults.inject("stall_handshake", stage=stage)
+    started = time.perf_counter()
+    with pytest.raises(errors.HandshakeTimeout, match="did not"):
+        RobotLink(emulator.host, timeout_s=2.0).connect()
+    assert time.perf_counter() - started < 2.0 + 1.0
+
+
+def test_nothing_listening_is_a_clear_error():
+    started = time.perf_counter()
+    with pytest.raises(errors.NothingListening, match="127.0.0.27:30004: connection refused"):
+        RobotLink("127.0.0.27", timeout_s=2.0).connect()
+    assert time.perf_counter() - started < 2.0
+
+
+def test_accepting_but_silent_server_times_out():
+    listener = socket.create_server(("127.0.0.28", 30004))
+    try:
+        started = time.perf_counter()
+        with pytest.raises(errors.HandshakeTimeout, match="127.0.0.28:30004 accepted the connection"):
+            RobotLink("127.0.0.28", timeout_s=1.5).connect()
+        assert 1.4 < time.perf_counter() - started < 1.5 + 0.5
+    finally:
+        listener.close()
+
+
+def test_no_host_is_refused():
+    with pytest.raises(errors.ConnectFailed, match="no robot host"):
+        RobotLink("")
