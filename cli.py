@@ -225,6 +225,17 @@ def cmd_sample_boards(args) -> int:
     return 0
 
 
+def _run_steps(parser_factory, prog, steps) -> int:
+    """Run (title, argv) steps of a console script in order; stop at the first non-zero exit code."""
+    for title, argv in steps:
+        print(f"\n== {title}: {prog} {' '.join(argv)}")
+        step = parser_factory().parse_args(argv)
+        code = step.func(step)
+        if code != 0:
+            return code
+    return 0
+
+
 def cmd_demo(args) -> int:
     from calib.boards import DEFAULT_BOARD_FILE
 
@@ -241,13 +252,23 @@ def cmd_demo(args) -> int:
           "--poses", f"{samples}/validation/ok/poses.yaml", "--images", f"{samples}/validation/ok/images"]),
         ("calib status", ["status", "--intrinsics", f"{out}/camera.yaml", "--handeye", f"{out}/handeye.yaml"]),
     ]
-    for title, argv in steps:
-        print(f"\n== {title}: calib {' '.join(argv)}")
-        step = build_calib_parser().parse_args(argv)
-        code = step.func(step)
-        if code != 0:
-            return code
-    return 0
+    code = _run_steps(build_calib_parser, "calib", steps)
+    if code != 0:
+        return code
+    if args.robot_host:
+        status = ["robot", "status", "--host", args.robot_host]
+        return _run_steps(build_grasp_parser, "grasp", [("robot status", status)])
+    from sim.ur_emulator.launch import start_emulator_process, start_pgi_emulator_process
+
+    print(f"\n== no robot named: UR controller emulator on {DEMO_UR_HOST}, PGI emulator on {DEMO_PGI_HOST}")
+    with start_emulator_process(DEMO_UR_HOST, "5.11"), start_pgi_emulator_process(DEMO_PGI_HOST, 54321):
+        return _run_steps(build_grasp_parser, "grasp", [
+            ("robot status", ["robot", "status", "--host", DEMO_UR_HOST]),
+            ("gripper init", ["gripper", "init", "--host", DEMO_PGI_HOST]),
+        ])
+
+
+DEMO_UR_HOST, DEMO_PGI_HOST = "127.0.0.2", "127.0.0.3"
 
 
 def build_calib_parser() -> argparse.ArgumentParser:
@@ -318,6 +339,7 @@ def build_calib_parser() -> argparse.ArgumentParser:
 
     demo = commands.add_parser("demo", help="run the main job on the embedded sample data")
     demo.add_argument("--out", default="out/demo", help="folder for the demo's calibration files")
+    demo.add_argument("--robot-host", help="a real robot to read the status of (default: start the emulators)")
     demo.set_defaults(func=cmd_demo)
     return parser
 
