@@ -173,10 +173,34 @@ def _print_verification(run, kind) -> None:
     print(f"wrote {run.record_path} (log: {run.log_path})")
 
 
+def _capture_live(args):
+    """Drive the robot through the check poses and grab the frames; returns (images folder, poses file)."""
+    from pathlib import Path
+
+    from calib.validation.capture import capture_check_views, read_check_poses
+    from grasp.robot.link import RobotLink
+    from sim.cell_camera import SimulatedCellCamera
+
+    if not (args.robot_host and args.check_poses):
+        raise InputError("--live needs --robot-host and --check-poses")
+    if args.images or args.poses:
+        raise InputError("--live captures its own views: give no --images or --poses")
+    check_poses = read_check_poses(args.check_poses)
+    capture_dir = Path(args.capture_dir or Path(args.handeye).with_name("drift_capture"))
+    camera = SimulatedCellCamera()  # the only camera source built so far (see the README)
+    print(f"capturing {len(check_poses)} check views on {args.robot_host} into {capture_dir}")
+    with RobotLink(args.robot_host) as link:
+        return capture_check_views(link, camera, check_poses, capture_dir)
+
+
 def cmd_verify(args) -> int:
     from calib.boards import resolve_board
     from calib.validation.pipeline import run_verification
 
+    if getattr(args, "live", False):
+        args.images, args.poses = _capture_live(args)
+    elif not (args.images and args.poses):
+        raise InputError("give --poses and --images (or, for calib drift, --live)")
     board = resolve_board(args.board, args.pattern, args.square) if (args.board or args.pattern) else None
     run = run_verification(args.command, args.intrinsics, args.handeye, args.poses, args.images, board, args.out,
                            detector=args.detector)
@@ -317,13 +341,19 @@ def build_calib_parser() -> argparse.ArgumentParser:
         check = commands.add_parser(name, help=text)
         check.add_argument("--intrinsics", required=True, help="camera.yaml")
         check.add_argument("--handeye", required=True, help="handeye.yaml")
-        check.add_argument("--poses", required=True, help="flange poses of the fresh views (same schema as handeye)")
-        check.add_argument("--images", required=True, help="folder or glob of the fresh views")
+        check.add_argument("--poses", help="flange poses of the fresh views (same schema as handeye)")
+        check.add_argument("--images", help="folder or glob of the fresh views")
         _add_board_options(check)
         check.add_argument("--out", help="verification record (default: verification.yaml beside handeye.yaml)")
         check.add_argument("--detector", choices=DETECTORS, default="classic")
         check.add_argument("--json", action="store_true", help="print the record as JSON")
         check.set_defaults(func=cmd_verify)
+    drift = commands.choices["drift"]
+    drift.add_argument("--live", action="store_true", help="capture the check views now: move the robot through "
+                       "--check-poses and grab a frame at each (camera: the simulated cell's)")
+    drift.add_argument("--robot-host", help="the robot to drive for --live (always given explicitly)")
+    drift.add_argument("--check-poses", help="stored check poses (YAML: check_poses: [{name, q}])")
+    drift.add_argument("--capture-dir", help="where --live writes its views (default: drift_capture/ beside handeye)")
 
     status = commands.add_parser("status", help="calibration files, their verification state and its expiry")
     status.add_argument("--intrinsics", required=True)

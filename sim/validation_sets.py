@@ -47,14 +47,18 @@ def _write_set(out_dir, rng, T_ee_cam, camera, seed, note):
     truth = ground_truth_mapping(views, camera, T_ee_cam=T_ee_cam, seed=seed)
     truth["note"] = note
     atomic_write_text(Path(out_dir) / "ground_truth.yaml", dump_yaml(truth))
+    return views
 
 
 def generate_validation_sets(out_dir=DEFAULT_OUT_DIR, seed=20261215) -> Path:
-    """Write ok/, drifted/camera_bump/ and drifted/focus/ under out_dir; returns out_dir."""
+    """Write ok/, drifted/camera_bump/, drifted/focus/ and the ok set's check_poses.yaml (the stored check
+    stations' joint angles, for live captures) under out_dir; returns out_dir."""
     out_dir = Path(out_dir)
     rng = np.random.default_rng(seed)
     camera = d435i_color_camera()
-    _write_set(out_dir / "ok", rng, T_EE_CAM_TRUE, camera, seed, "undisturbed cell")
+    stations = _write_set(out_dir / "ok", rng, T_EE_CAM_TRUE, camera, seed, "undisturbed cell")
+    check_poses = [{"name": s.name, "q": [round(float(v), 12) for v in s.q]} for s in stations]
+    atomic_write_text(out_dir / "check_poses.yaml", dump_yaml({"check_poses": check_poses}))
     bumped = bumped_mount(T_EE_CAM_TRUE, BUMP_TRANSLATION_M, BUMP_ROTATION_RAD, rng)
     _write_set(out_dir / "drifted" / "camera_bump", rng, bumped, camera, seed,
                "camera bumped on its mount by 2 mm and 0.5 deg")
