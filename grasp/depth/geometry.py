@@ -1,0 +1,58 @@
+"""Back-projection and surface normals of a depth image.
+
+Normals use ClearGrasp's camera frame (x right, y up, z toward the camera); a point is P = depth * ray with the
+ray of pixel (u, v) = ((u - cx)/fx, (cy - v)/fy, -1). Depth in metres, pixel coordinates OpenCV-style.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from grasp.depth.camera import Intrinsics
+
+
+def pixel_rays(intrinsics: Intrinsics) -> np.ndarray:
+    """H x W x 3 rays (x right, y up, z toward camera) with P = depth * ray; dimensionless."""
+    cols = (np.arange(intrinsics.width_px) - intrinsics.cx) / intrinsics.fx
+    rows = (intrinsics.cy - np.arange(intrinsics.height_px)) / intrinsics.fy
+    rays = np.empty((intrinsics.height_px, intrinsics.width_px, 3))
+    rays[..., 0] = cols[None, :]
+    rays[..., 1] = rows[:, None]
+    rays[..., 2] = -1.0
+    return rays
+
+
+def normalised(vectors: np.ndarray) -> np.ndarray:
+    """Unit vectors along the last axis; zero (unknown) where the input is zero, NaN or infinite."""
+    vectors = np.nan_to_num(np.asarray(vectors, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    length = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    return np.divide(vectors, length, out=np.zeros_like(vectors), where=length > 1e-9)
+
+
+def normals_from_depth(depth_m: np.ndarray, intrinsics: Intrinsics, smooth_px: float = 1.5) -> np.ndarray:
+    """Unit normals (H x W x 3, toward the camera) from central differences of the back-projected depth.
+
+    The depth is Gaussian-smoothed (sigma smooth_px) first; pixels with a missing neighbour get a zero normal.
+    """
+    depth = np.nan_to_num(np.asarray(depth_m, dtype=np.float64), nan=0.0)
+    if smooth_px > 0:
+        valid = (depth > 0).astype(np.float64)
+        blur = lambda image: cv2.GaussianBlur(image, (0, 0), smooth_px)  # noqa: E731
+        weight = blur(valid)
+        depth = np.where(depth > 0, np.divide(blur(depth), weight, out=np.zeros_like(depth), where=weight > 0), 0)
+    points = depth[..., None] * pixel_rays(intrinsics)
+    du = np.zeros_like(points)
+    dv = np.zeros_like(points)
+    du[:, 1:-1] = points[:, 2:] - points[:, :-2]
+    dv[1:-1, :] = points[2:, :] - points[:-2, :]
+    normals = normalised(np.cross(dv, du))
+    known = depth > 0
+    known[:, 1:-1] &= known[:, 2:] & known[:, :-2]
+    known[1:-1, :] &= known[2:, :] & known[:-2, :]
+    known[[0, -1], :] = False
+    known[:, [0, -1]] = False
+    normals[~known] = 0.0
+    flip = normals[..., 2] < 0
+    normals[flip] *= -1.0
+    return normals

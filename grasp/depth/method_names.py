@@ -1,0 +1,5 @@
+"""Names of the evaluated methods, in table order (kept free of heavy imports for the command line)."""
+
+ABLATION_NAMES = ("I", "Shc", "Shf", "Lhf")
+METHOD_NAMES = ("raw", "fdc", "cleargrasp-oracle", "ours-oracle", "ours-oracle-pixelnormal", "ours-geometric",
+                *(f"ours-{short}" for short in ABLATION_NAMES))

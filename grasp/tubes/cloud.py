@@ -1,0 +1,70 @@
+"""The completed depth as an open3d point cloud in the camera frame (OpenCV axes: x right, y down, z forward; m),
+with the plausibility checks that make the tube finder refuse rather than guess, and the support plane."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import open3d as o3d
+
+from calib.errors import CheckFailed
+from grasp.depth.camera import Intrinsics
+
+
+class TubeRefusal(CheckFailed):
+    """No grasp point is given: no tube is visible, or the depth cannot be trusted. The message says why."""
+
+
+MIN_DENSE_FRACTION = 0.8
+PLAUSIBLE_RANGE_M = (0.1, 3.0)
+MIN_SUPPORT_FRACTION = 0.15
+
+
+@dataclass(frozen=True)
+class SupportPlane:
+    """The dominant plane (table or rack top): unit normal toward the camera side and offset, n.p + d = height."""
+
+    normal: np.ndarray
+    offset: float
+
+    def heights(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (m) of N x 3 camera-frame points above the plane."""
+        return points @ self.normal + self.offset
+
+
+def check_plausible(depth_m: np.ndarray) -> None:
+    """Refuse completed depth that is mostly missing or outside a D435's indoor range."""
+    valid = np.isfinite(depth_m) & (depth_m > 0)
+    if valid.mean() < MIN_DENSE_FRACTION:
+        raise TubeRefusal(f"implausible completed depth: only {100 * valid.mean():.1f} % of the pixels have depth "
+                          f"(completion should leave at least {100 * MIN_DENSE_FRACTION:.0f} %)")
+    low, high = np.percentile(depth_m[valid], [1, 99])
+    if low < PLAUSIBLE_RANGE_M[0] or high > PLAUSIBLE_RANGE_M[1]:
+        raise TubeRefusal(f"implausible completed depth: 1-99 % of it spans {low:.3f} to {high:.3f} m, outside "
+                          f"{PLAUSIBLE_RANGE_M[0]} to {PLAUSIBLE_RANGE_M[1]} m")
+
+
+def depth_to_cloud(depth_m: np.ndarray, intrinsics: Intrinsics, voxel_m: float) -> o3d.geometry.PointCloud:
+    """Back-project the valid depth with open3d and thin it to one point per voxel_m cube."""
+    depth = np.ascontiguousarray(np.nan_to_num(depth_m, nan=0.0, posinf=0.0), dtype=np.float32)
+    camera = o3d.camera.PinholeCameraIntrinsic(intrinsics.width_px, intrinsics.height_px, intrinsics.fx,
+                                               intrinsics.fy, intrinsics.cx, intrinsics.cy)
+    cloud = o3d.geometry.PointCloud.create_from_depth_image(o3d.geometry.Image(depth), camera, depth_scale=1.0,
+                                                            depth_trunc=PLAUSIBLE_RANGE_M[1])
+    return cloud.voxel_down_sample(voxel_m) if voxel_m > 0 else cloud
+
+
+def support_plane(cloud: o3d.geometry.PointCloud, distance_m: float) -> SupportPlane:
+    """The dominant plane by RANSAC (seeded, so repeatable), oriented so the camera is above it."""
+    o3d.utility.random.seed(0)
+    model, inliers = cloud.segment_plane(distance_threshold=distance_m, ransac_n=3, num_iterations=1000)
+    if len(inliers) < MIN_SUPPORT_FRACTION * len(cloud.points):
+        raise TubeRefusal(f"implausible completed depth: no support plane (the largest plane holds only "
+                          f"{100 * len(inliers) / max(1, len(cloud.points)):.1f} % of the points)")
+    normal, offset = np.asarray(model[:3], dtype=float), float(model[3])
+    scale = np.linalg.norm(normal)
+    normal, offset = normal / scale, offset / scale
+    if offset < 0:
+        normal, offset = -normal, -offset
+    return SupportPlane(normal, offset)
