@@ -103,7 +103,9 @@ def test_cli_output_file(sample_camera_file, tmp_path):
     assert len(data["uncertainty_1sigma"]["translation_mm"]) == 3
     assert data["intrinsics"]["sha256"] == read_camera_file(sample_camera_file).source_sha256
     assert data["created_at"].endswith("Z") and data["format_version"] == 1 and data["software_version"]
-    assert len(data["per_view"]) >= 15 and all("rms_px" in v and "T_base_cam" in v for v in data["per_view"])
+    assert len(data["per_view"]) >= 15
+    assert all("rms_px" in v and "pnp_rms_px" in v and "T_base_cam" in v for v in data["per_view"])
+    assert all(0 < v["pnp_rms_px"] < 0.5 for v in data["per_view"])
     assert set(data["closed_form"]) == {"TSAI", "PARK", "HORAUD", "ANDREFF", "DANIILIDIS"}
     assert (tmp_path / "handeye_report.png").stat().st_size > 10_000
 

@@ -47,6 +47,7 @@ class HandEyeRun:
     refinement: object = None
     pixel_sigma_px: float | None = None
     options: RefinementOptions = RefinementOptions()
+    pnp_rms_px: dict = field(default_factory=dict)
 
 
 def _exclude(indices, reason_of, names, excluded) -> list[int]:
@@ -68,6 +69,7 @@ class _Observations:
     excluded: list = field(default_factory=list)
     turned: list = field(default_factory=list)
     not_found: list = field(default_factory=list)
+    pnp_rms_px: dict = field(default_factory=dict)
 
     def kept(self, items):
         return [items[i] for i in self.keep]
@@ -82,7 +84,8 @@ def _from_images(images, board, camera, camera_path, robot, poses_path, setup, d
     names = [v.name for v in views]
     A = [robot_side(robot[n], setup) for n in names]
     C = [p.T_cam_board for p in poses]
-    obs = _Observations(names, A, C, views, list(range(len(names))), not_found=not_found)
+    obs = _Observations(names, A, C, views, list(range(len(names))), not_found=not_found,
+                        pnp_rms_px={n: p.rms_px for n, p in zip(names, poses)})
     turn = half_turn_transform(board.pattern_size, board.square_size_m)
     flags, refused = choose_consistent_orders(A, C, turn) if len(A) >= 2 else (np.zeros(len(A), bool), [])
     for i, flag in enumerate(flags):
@@ -155,5 +158,5 @@ def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_p
         setup, CHAIN_NAMES[setup], refinement.X, refinement.Y, refinement.sigma_translation_m,
         refinement.sigma_rotation_rad, methods, names, {n: robot[n] for n in names}, dict(zip(names, C_used)),
         per_view, obs.excluded, obs.not_found, obs.turned, warnings, board, camera, inputs, refinement,
-        options.pixel_sigma_px or (camera.rms_px if camera else None), options,
+        options.pixel_sigma_px or (camera.rms_px if camera else None), options, obs.pnp_rms_px,
     )

@@ -39,6 +39,8 @@ def handeye_mapping(run, camera_path, camera_poses_only=False) -> dict:
         entry = {"image": name}
         if name in run.per_view_rms_px:
             entry["rms_px"] = round(run.per_view_rms_px[name], 5)
+        if name in run.pnp_rms_px:
+            entry["pnp_rms_px"] = round(run.pnp_rms_px[name], 5)
         entry["T_base_cam"] = nested_list(T_base_ee @ run.X if run.setup == "eye-in-hand" else run.X)
         per_view.append(entry)
     return {
