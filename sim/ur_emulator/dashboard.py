@@ -9,7 +9,7 @@ from __future__ import annotations
 import socket
 
 from sim.ur_emulator import controller as codes
-from sim.ur_emulator.tcp_server import TcpServer, read_lines
+from sim.ur_emulator.tcp_server import TcpServer, TcpService, read_lines
 
 BANNER = "Connected: Universal Robots Dashboard Server"
 ROBOT_MODE_NAMES = {codes.ROBOT_MODE_POWER_OFF: "POWER_OFF", codes.ROBOT_MODE_IDLE: "IDLE",
@@ -19,21 +19,12 @@ SAFETY_MODE_NAMES = {codes.SAFETY_MODE_NORMAL: "NORMAL", codes.SAFETY_MODE_PROTE
 RUNTIME_NAMES = {codes.RUNTIME_STOPPED: "STOPPED", codes.RUNTIME_PLAYING: "PLAYING", codes.RUNTIME_PAUSED: "PAUSED"}
 
 
-class DashboardService:
+class DashboardService(TcpService):
     """Serves dashboard connections against a controller."""
 
     def __init__(self, host: str, controller, port: int = 29999):
         self.controller = controller
-        self.server = TcpServer(host, port, self._serve, "dashboard")
-
-    def start(self) -> "DashboardService":
-        """Start listening."""
-        self.server.start()
-        return self
-
-    def stop(self) -> None:
-        """Close the port and its connections."""
-        self.server.stop()
+        super().__init__(host, port, "dashboard")
 
     def _serve(self, server: TcpServer, sock: socket.socket) -> None:
         sock.sendall((BANNER + "\n").encode())

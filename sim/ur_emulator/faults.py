@@ -14,7 +14,7 @@ import threading
 import time
 
 from sim.ur_emulator import rtde_wire as wire
-from sim.ur_emulator.tcp_server import JsonLineClient, TcpServer, serve_json_lines
+from sim.ur_emulator.tcp_server import JsonLineClient, TcpServer, TcpService, serve_json_lines
 
 FAULT_PORT = 30100
 FAULT_NAMES = ("protective_stop", "emergency_stop", "drop_connection", "stop_program", "stall_handshake",
@@ -44,21 +44,12 @@ class FaultState:
         return time.monotonic() < self.stream_paused_until
 
 
-class FaultService:
+class FaultService(TcpService):
     """The control port: applies faults to a running emulator and reports its status."""
 
     def __init__(self, host: str, emulator, port: int = FAULT_PORT):
         self.emulator = emulator
-        self.server = TcpServer(host, port, self._serve, "faults")
-
-    def start(self) -> "FaultService":
-        """Start listening."""
-        self.server.start()
-        return self
-
-    def stop(self) -> None:
-        """Close the port."""
-        self.server.stop()
+        super().__init__(host, port, "faults")
 
     def _serve(self, server: TcpServer, sock: socket.socket) -> None:
         serve_json_lines(server, sock, self.apply)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import re
 import socket
 
-from sim.ur_emulator.tcp_server import TcpServer
+from sim.ur_emulator.tcp_server import TcpServer, TcpService
 
 PROGRAM_START = re.compile(r"^def (\w+)\(\):\s*$")
 
@@ -36,22 +36,13 @@ def split_programs(text: str) -> tuple[list[tuple[str, str]], str]:
     return programs, "\n".join(lines[rest_start:])
 
 
-class ScriptService:
+class ScriptService(TcpService):
     """Accepts script connections and hands complete programs to `on_program(name, text)`."""
 
     def __init__(self, host: str, on_program, port: int = 30003):
         self.on_program = on_program
         self.received: list[str] = []
-        self.server = TcpServer(host, port, self._serve, "script")
-
-    def start(self) -> "ScriptService":
-        """Start listening."""
-        self.server.start()
-        return self
-
-    def stop(self) -> None:
-        """Close the port and its connections."""
-        self.server.stop()
+        super().__init__(host, port, "script")
 
     def _serve(self, server: TcpServer, sock: socket.socket) -> None:
         pending = ""

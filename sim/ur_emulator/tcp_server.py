@@ -140,3 +140,19 @@ def serve_json_lines(server: TcpServer, sock: socket.socket, apply) -> None:
         except (ValueError, KeyError, TypeError) as exc:
             reply = {"ok": False, "error": str(exc)}
         sock.sendall((json.dumps(reply) + "\n").encode())
+
+
+class TcpService:
+    """A protocol served on one port: subclasses implement `_serve(server, sock)` for each connection."""
+
+    def __init__(self, host: str, port: int, name: str, on_close=None):
+        self.server = TcpServer(host, port, self._serve, name, on_close=on_close)
+
+    def start(self):
+        """Start listening; returns self."""
+        self.server.start()
+        return self
+
+    def stop(self) -> None:
+        """Close the port and its connections."""
+        self.server.stop()
