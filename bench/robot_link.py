@@ -23,6 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from grasp.robot.clock import wait_until  # noqa: E402
 from grasp.robot.link import RobotLink  # noqa: E402
 from sim.ur_emulator.launch import start_emulator_process  # noqa: E402
 
@@ -33,13 +34,7 @@ def schedule_reference(seconds: float, period: float) -> np.ndarray:
     lateness = np.empty(count)
     start = time.perf_counter() + 0.005
     for index in range(count):
-        deadline = start + index * period
-        pause = deadline - time.perf_counter() - 0.0003
-        if pause > 0:
-            time.sleep(pause)
-        while time.perf_counter() < deadline:
-            pass
-        lateness[index] = time.perf_counter() - deadline
+        lateness[index] = wait_until(start + index * period)
     return lateness
 
 

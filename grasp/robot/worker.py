@@ -17,6 +17,8 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from grasp.robot.clock import wait_until
+
 STATE_VARIABLES = ["timestamp", "target_q", "actual_q", "actual_qd", "actual_TCP_pose", "robot_mode", "safety_mode",
                    "runtime_state", "robot_status_bits", "safety_status_bits", "actual_digital_output_bits",
                    "standard_analog_output0", "speed_scaling"]
@@ -233,11 +235,7 @@ class RobotSession:
         start = self._controller_phase(dt_s) + dt_s
         for index, q in enumerate(q_samples):
             deadline = start + index * dt_s
-            pause = deadline - time.perf_counter() - 0.0003
-            if pause > 0:
-                time.sleep(pause)
-            while time.perf_counter() < deadline:
-                pass
+            wait_until(deadline)
             fault = self.monitor.sample()
             if fault is not None:
                 raise fault
