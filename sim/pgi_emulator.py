@@ -23,7 +23,7 @@ from pymodbus.framer import FramerRTU
 
 from grasp.gripper import registers as reg
 from sim.foreground import serve_until_signalled
-from sim.ur_emulator.tcp_server import TcpServer, serve_json_lines
+from sim.ur_emulator.tcp_server import TcpServer, read_chunks, serve_json_lines
 
 READY_PREFIX = "pgi-emulator ready"
 FULL_STROKE_S = 0.7
@@ -195,13 +195,7 @@ class PgiEmulator:
 
     def _serve_pipe(self, server: TcpServer, sock: socket.socket) -> None:
         responder = RtuResponder(self.model)
-        while not server.stopping.is_set():
-            try:
-                data = sock.recv(4096)
-            except socket.timeout:
-                continue
-            if not data:
-                return
+        for data in read_chunks(server, sock, 4096):
             for answer in responder.feed(data):
                 sock.sendall(answer)
 

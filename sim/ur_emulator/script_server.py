@@ -10,7 +10,7 @@ from __future__ import annotations
 import re
 import socket
 
-from sim.ur_emulator.tcp_server import TcpServer, TcpService
+from sim.ur_emulator.tcp_server import TcpServer, TcpService, read_chunks
 
 PROGRAM_START = re.compile(r"^def (\w+)\(\):\s*$")
 
@@ -46,13 +46,7 @@ class ScriptService(TcpService):
 
     def _serve(self, server: TcpServer, sock: socket.socket) -> None:
         pending = ""
-        while not server.stopping.is_set():
-            try:
-                chunk = sock.recv(65536)
-            except socket.timeout:
-                continue
-            if not chunk:
-                return
+        for chunk in read_chunks(server, sock):
             pending += chunk.decode("utf-8", "replace")
             programs, pending = split_programs(pending)
             for name, text in programs:

@@ -81,16 +81,22 @@ class TcpServer:
         self.thread.join(timeout=2 * POLL_S + 1)
 
 
-def read_lines(server: TcpServer, sock: socket.socket):
-    """Yield text lines (without the newline) from a connection until it closes or the server stops."""
-    buffer = b""
+def read_chunks(server: TcpServer, sock: socket.socket, size: int = 65536):
+    """Yield the bytes a connection sends, as they arrive, until it closes or the server stops."""
     while not server.stopping.is_set():
         try:
-            chunk = sock.recv(4096)
+            chunk = sock.recv(size)
         except socket.timeout:
             continue
         if not chunk:
             return
+        yield chunk
+
+
+def read_lines(server: TcpServer, sock: socket.socket):
+    """Yield text lines (without the newline) from a connection until it closes or the server stops."""
+    buffer = b""
+    for chunk in read_chunks(server, sock):
         buffer += chunk
         while b"\n" in buffer:
             line, buffer = buffer.split(b"\n", 1)
