@@ -28,10 +28,15 @@ class ChainNames:
 CHAIN_NAMES = {"eye-in-hand": ChainNames("T_ee_cam", "T_base_board"), "eye-to-hand": ChainNames("T_base_cam", "T_ee_board")}
 
 
-def robot_side(T_base_ee, setup: str) -> np.ndarray:
-    """A_i for a set-up from the flange pose T_base_ee."""
+def require_setup(setup: str) -> None:
+    """Raise InputError for a set-up name other than eye-in-hand or eye-to-hand."""
     if setup not in SETUPS:
         raise InputError(f"unknown --setup {setup!r}; choose {' or '.join(SETUPS)}")
+
+
+def robot_side(T_base_ee, setup: str) -> np.ndarray:
+    """A_i for a set-up from the flange pose T_base_ee."""
+    require_setup(setup)
     return T_base_ee if setup == "eye-in-hand" else invert(T_base_ee)
 
 

@@ -13,7 +13,7 @@ from calib.handeye import robust
 from calib.handeye.board_poses import (
     choose_consistent_orders, estimate_board_pose, half_turn_transform, turn_view,
 )
-from calib.handeye.chain import CHAIN_NAMES, robot_side
+from calib.handeye.chain import CHAIN_NAMES, require_setup, robot_side
 from calib.handeye.closed_form import board_from_x, compare_methods
 from calib.handeye.inputs import board_views_for_camera, pair_by_name
 from calib.handeye.motion_quality import assess_motion
@@ -126,7 +126,7 @@ def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_p
         raise InputError("give exactly one of --images DIR or --camera-poses FILE")
     if images is not None and camera_path is None:
         raise InputError("--images needs --intrinsics camera.yaml")
-    robot_side(np.eye(4), setup)  # rejects an unknown set-up before any work
+    require_setup(setup)
     camera = read_camera_file(camera_path) if camera_path is not None else None
     robot = read_robot_poses(poses_path)
     inputs = {"poses": sha256_file(poses_path), "intrinsics": camera.source_sha256 if camera else None}

@@ -40,13 +40,14 @@ class ViewResidual:
 
 @dataclass
 class Change:
-    """A re-estimated quantity against its calibrated value: size, standard error, and the verdict on it."""
+    """A re-estimated quantity (`estimate`, 4x4) against its calibrated value: size, standard error, verdict."""
 
     translation_m: float
     rotation_rad: float
     translation_se_m: float
     rotation_se_rad: float
     exceeded: bool
+    estimate: np.ndarray
 
     def as_record(self) -> dict:
         return {"translation_mm": self.translation_m * 1000, "rotation_deg": float(np.degrees(self.rotation_rad)),
@@ -105,7 +106,7 @@ def _change(reference, estimates, limit_m, limit_rad) -> Change:
                         / max(n - 1, 1))
     significant = dt > SIGNIFICANCE * t_scatter or dr > SIGNIFICANCE * r_scatter
     exceeded = significant and (dt > limit_m or dr > limit_rad)
-    return Change(dt, dr, float(t_scatter), float(r_scatter), bool(exceeded))
+    return Change(dt, dr, float(t_scatter), float(r_scatter), bool(exceeded), mean)
 
 
 def _refit_focal(views, camera):
@@ -139,14 +140,14 @@ def _focal_change(views, camera):
     return (f_all - f_old) / f_old, float(jackknife_se / f_old)
 
 
-def _chain_confirms_focal_change(focal_change, X, X_estimates, C_list) -> bool:
+def _chain_confirms_focal_change(focal_change, X, X_estimate, C_list) -> bool:
     """True when the camera's apparent shift along its optical axis agrees with a focal change.
 
     Board poses solved with a focal length that is now too short put every board too far by focal_change x its
     depth, so the camera seems to have moved along its own z axis by about focal_change x the mean depth. A
     focal change without that shift is noise in the refit, not a changed lens.
     """
-    shift_cam = X[:3, :3].T @ (mean_transform(X_estimates)[:3, 3] - X[:3, 3])
+    shift_cam = X[:3, :3].T @ (X_estimate[:3, 3] - X[:3, 3])
     expected = focal_change * float(np.mean([C[2, 3] for C in C_list]))
     return bool(np.sign(shift_cam[2]) == np.sign(expected) and abs(shift_cam[2]) >= 0.5 * abs(expected))
 
@@ -177,7 +178,7 @@ def verify(views, robot_poses, camera, handeye, thresholds=Thresholds()) -> Veri
     focal, focal_se = _focal_change(ordered, camera)
     focal_changed = focal is not None and abs(focal) > thresholds.focal_change_relative and \
         abs(focal) > FOCAL_SIGNIFICANCE * focal_se and \
-        _chain_confirms_focal_change(focal, X, [invert(A) @ Y @ invert(C) for A, C in zip(A_list, C_list)], C_list)
+        _chain_confirms_focal_change(focal, X, camera_change.estimate, C_list)
     result = VerificationResult(
         list(residuals),
         float(np.sqrt(np.mean([r.rms_px**2 for r in residuals]))), max(r.max_px for r in residuals),
@@ -185,7 +186,7 @@ def verify(views, robot_poses, camera, handeye, thresholds=Thresholds()) -> Veri
         float(np.sqrt(np.mean([r.excess_m**2 for r in residuals]))), max(r.excess_m for r in residuals),
         camera_change, board_change, focal, focal_se, focal_changed,
     )
-    _judge(result, thresholds, ordered, A_list, camera, handeye, C_list)
+    _judge(result, thresholds, ordered, A_list, camera, handeye)
     return result
 
 
@@ -193,7 +194,7 @@ def _describe(change: Change) -> str:
     return f"{change.translation_m * 1000:.1f} mm / {np.degrees(change.rotation_rad):.2f} deg"
 
 
-def _judge(result, thresholds, views, A_list, camera, handeye, C_list) -> None:
+def _judge(result, thresholds, views, A_list, camera, handeye) -> None:
     """Fill in the failures and the single diagnosis a technician acts on."""
     limits = thresholds
     if result.worst_excess_m > limits.view_excess_m:
@@ -220,10 +221,8 @@ def _judge(result, thresholds, views, A_list, camera, handeye, C_list) -> None:
     moved_camera = result.camera_change.exceeded
     moved_board = result.board_change.exceeded
     if moved_camera and moved_board:  # both estimates absorb either cause: the better explanation wins
-        X_new = mean_transform([invert(A) @ handeye.Y @ invert(C) for A, C in zip(A_list, C_list)])
-        Y_new = mean_transform([A @ handeye.X @ C for A, C in zip(A_list, C_list)])
-        camera_rms = _chain_rms(views, A_list, X_new, handeye.Y, camera)
-        board_rms = _chain_rms(views, A_list, handeye.X, Y_new, camera)
+        camera_rms = _chain_rms(views, A_list, result.camera_change.estimate, handeye.Y, camera)
+        board_rms = _chain_rms(views, A_list, handeye.X, result.board_change.estimate, camera)
         moved_camera, moved_board = camera_rms <= board_rms, board_rms < camera_rms
     if moved_camera:
         result.diagnosis = (f"camera moved {_describe(result.camera_change)} on the flange: recalibrate hand-eye")
