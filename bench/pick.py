@@ -1,8 +1,8 @@
 """Pick benchmarks, each printing a ratio against a reference run in the same process.
 
 1. Frame -> trajectory ready: a frame rendered by the simulated cell's camera model from the viewing pose of a
-   seeded world (offline, no processes), then depth completion, the tube-top finder, the base mapping and the full
-   grasp-and-place plan of the chosen tube, as `grasp pick` does them. Median over the seeds, per method; goal
+   seeded world (offline, no processes), then depth completion, the tube-top finder (given the layout's source
+   rack), the base mapping and the full grasp-and-place plan of the chosen tube, as `grasp pick` does them. Median over the seeds, per method; goal
    <= 300 ms. Reference: the same with the planner proving every RRT and shortcut edge (the planner before issue
    12's speed-up).
 2. Pick cycle (with --cell): whole picks in the simulated cell (ur_rtde, PGI over Modbus RTU, camera port),
@@ -67,7 +67,7 @@ def frame_to_trajectory(method, world, layout, arm, q_view, intrinsics, frame, o
     start = time.perf_counter()
     try:
         perception = perceive(method, frame.rgb, frame.depth_m, intrinsics, T_base_ee, world.T_ee_cam, SIGMA_T,
-                              SIGMA_R, frame.truth)
+                              SIGMA_R, frame.truth, rack=layout.source.description())
     except PickFailed as exc:  # a frame without a trustworthy top counts as a miss
         return {"ok": False, "reason": str(exc), "total": time.perf_counter() - start}
     clock = time.perf_counter()
