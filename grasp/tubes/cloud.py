@@ -19,6 +19,8 @@ class TubeRefusal(CheckFailed):
 MIN_DENSE_FRACTION = 0.8
 PLAUSIBLE_RANGE_M = (0.1, 3.0)
 MIN_SUPPORT_FRACTION = 0.15
+RANSAC_STEP = 8  # RANSAC sees every 8th point of the thinned cloud
+REFITS = 2
 
 
 @dataclass(frozen=True)
@@ -60,16 +62,31 @@ def depth_to_cloud(depth_m: np.ndarray, intrinsics: Intrinsics, voxel_m: float) 
     return cloud.voxel_down_sample(voxel_m) if voxel_m > 0 else cloud
 
 
+def fit_plane(points: np.ndarray, towards: np.ndarray) -> SupportPlane:
+    """Least-squares plane through N x 3 points (m), its normal turned to the side of `towards`."""
+    centre = points.mean(axis=0)
+    centred = points - centre
+    normal = np.linalg.eigh(centred.T @ centred)[1][:, 0]  # the direction of least spread
+    if normal @ towards < 0:
+        normal = -normal
+    return SupportPlane(normal, float(-normal @ centre))
+
+
 def support_plane(cloud: o3d.geometry.PointCloud, distance_m: float) -> SupportPlane:
-    """The dominant plane by RANSAC (seeded, so repeatable), oriented so the camera is above it."""
+    """The dominant plane, oriented so the camera is above it: RANSAC (seeded, so repeatable) on every
+    RANSAC_STEP-th point, then refitted by least squares to all the points within distance_m of it, REFITS times
+    (which lands on the same plane whichever points RANSAC saw)."""
     o3d.utility.random.seed(0)
-    model, inliers = cloud.segment_plane(distance_threshold=distance_m, ransac_n=3, num_iterations=1000)
-    if len(inliers) < MIN_SUPPORT_FRACTION * len(cloud.points):
+    sample = cloud.uniform_down_sample(RANSAC_STEP) if len(cloud.points) >= 100 * RANSAC_STEP else cloud
+    model, _ = sample.segment_plane(distance_threshold=distance_m, ransac_n=3, num_iterations=1000)
+    normal = np.asarray(model[:3], dtype=float)
+    plane = SupportPlane(normal / np.linalg.norm(normal), float(model[3]) / np.linalg.norm(normal))
+    points = np.asarray(cloud.points)
+    inliers = np.abs(plane.heights(points)) <= distance_m
+    for _ in range(REFITS):
+        plane = fit_plane(points[inliers], plane.normal)
+        inliers = np.abs(plane.heights(points)) <= distance_m
+    if inliers.sum() < MIN_SUPPORT_FRACTION * len(points):
         raise TubeRefusal(f"implausible completed depth: no support plane (the largest plane holds only "
-                          f"{100 * len(inliers) / max(1, len(cloud.points)):.1f} % of the points)")
-    normal, offset = np.asarray(model[:3], dtype=float), float(model[3])
-    scale = np.linalg.norm(normal)
-    normal, offset = normal / scale, offset / scale
-    if offset < 0:
-        normal, offset = -normal, -offset
-    return SupportPlane(normal, offset)
+                          f"{100 * inliers.sum() / max(1, len(points)):.1f} % of the points)")
+    return plane if plane.offset >= 0 else SupportPlane(-plane.normal, -plane.offset)

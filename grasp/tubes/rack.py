@@ -23,7 +23,7 @@ import numpy as np
 
 from calib.errors import InputError
 from calib.files import load_mapping
-from grasp.tubes.cloud import SupportPlane
+from grasp.tubes.cloud import SupportPlane, fit_plane
 
 RASTER_M = 0.001  # cell of the in-plane occupancy raster
 MIN_RACK_HEIGHT_M = 0.01
@@ -107,15 +107,6 @@ def plane_basis(normal: np.ndarray) -> np.ndarray:
     e1 = np.cross(normal, helper)
     e1 /= np.linalg.norm(e1)
     return np.stack([e1, np.cross(normal, e1)])
-
-
-def fit_plane(points: np.ndarray, towards: np.ndarray) -> SupportPlane:
-    """Least-squares plane through N x 3 points, its normal turned to the side of `towards`."""
-    centre = points.mean(axis=0)
-    normal = np.linalg.svd(points - centre, full_matrices=False)[2][2]
-    if normal @ towards < 0:
-        normal = -normal
-    return SupportPlane(normal, float(-normal @ centre))
 
 
 def _top_layers(points, support: SupportPlane, expected_points: float, band_m: float) -> list[SupportPlane]:
