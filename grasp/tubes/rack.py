@@ -146,6 +146,13 @@ def _largest_patch(image: np.ndarray) -> np.ndarray:
     return (labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))).astype(np.uint8)
 
 
+def _outline_px(patch: np.ndarray) -> np.ndarray:
+    """The (u, v) pixels on the outer boundary of a binary patch, in row-major order: the pixels whose hull is the
+    hull of the whole patch, in the order np.nonzero gives them (so a hull of them is the very same)."""
+    boundary = np.concatenate(cv2.findContours(patch, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]).reshape(-1, 2)
+    return np.unique(boundary[:, ::-1], axis=0)[:, ::-1]
+
+
 def _grid_templates(description: RackDescription, angle: float):
     """Hole and solid-top templates (float32, RASTER_M cells, each summing to 1) of the grid turned by angle (rad),
     and the template pixel of the grid centre."""
@@ -203,8 +210,7 @@ def _grid_on(points: np.ndarray, plane: SupportPlane, description: RackDescripti
     origin = on_top.min(axis=0) - 0.05
     shape = tuple(np.ceil((on_top.max(axis=0) - origin + 0.05) / RASTER_M).astype(int)[::-1])
     patch = _largest_patch(_occupancy(on_top, origin, shape))
-    v, u = np.nonzero(patch)
-    (cu, cv), _, angle_deg = cv2.minAreaRect(np.column_stack([u, v]).astype(np.float32))
+    (cu, cv), _, angle_deg = cv2.minAreaRect(_outline_px(patch).astype(np.float32))
     best = None
     for angle in (np.radians(angle_deg), np.radians(angle_deg) + np.pi / 2):
         centre_px, score = _place_grid(patch, np.array([cu, cv]), angle, description)

@@ -20,8 +20,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError, cKDTree
+from scipy.spatial import cKDTree
 
 from grasp.depth.camera import Intrinsics
 from grasp.tubes.calibration import load_confidence_map
@@ -85,14 +86,40 @@ class TubeTop:
 
 
 def fit_circle(points_2d: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """Least-squares (Kasa) circle through 2-D points: centre, radius, RMS radial residual (same units)."""
-    A = np.column_stack([2 * points_2d, np.ones(len(points_2d))])
-    b = np.sum(points_2d ** 2, axis=1)
-    solution, *_ = np.linalg.lstsq(A, b, rcond=None)
-    centre = solution[:2]
-    radius = float(np.sqrt(max(solution[2] + centre @ centre, 0.0)))
-    residual = float(np.sqrt(np.mean((np.linalg.norm(points_2d - centre, axis=1) - radius) ** 2)))
-    return centre, radius, residual
+    """Least-squares (Kasa) circle through 2-D points: centre, radius, RMS radial residual (same units). About the
+    points' mean the normal equations split into a 2 x 2 system for the centre, solved in closed form; collinear
+    points give radius 0."""
+    mean = points_2d.mean(axis=0)
+    x, y = (points_2d - mean).T
+    squares = x * x + y * y
+    sxx, sxy, syy = float(x @ x), float(x @ y), float(y @ y)
+    bx, by = 0.5 * float(x @ squares), 0.5 * float(y @ squares)
+    det = sxx * syy - sxy * sxy
+    if det <= 0:
+        return mean, 0.0, np.inf
+    cx, cy = (bx * syy - by * sxy) / det, (sxx * by - sxy * bx) / det
+    radius = float(np.sqrt(max(float(squares.mean()) + cx * cx + cy * cy, 0.0)))
+    residual = float(np.sqrt(np.mean((np.hypot(x - cx, y - cy) - radius) ** 2)))
+    return mean + np.array([cx, cy]), radius, residual
+
+
+def _hull_corners(xy: np.ndarray) -> np.ndarray:
+    """Indices of the corners of the convex hull of N x 2 points, in order: OpenCV's hull (of the points about
+    their mean, in float32) without the points it keeps on the hull's straight edges."""
+    index = cv2.convexHull((xy - xy.mean(axis=0)).astype(np.float32), returnPoints=False).ravel()
+    hull = xy[index]
+    before, after = hull - np.roll(hull, 1, axis=0), np.roll(hull, -1, axis=0) - hull
+    cross = before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0]
+    return index[np.abs(cross) > COLLINEAR_SINE * np.hypot(*before.T) * np.hypot(*after.T)]
+
+
+def _percentile(values: np.ndarray, q: float) -> float:
+    """The q-th percentile of a 1-D array, interpolated linearly between neighbours as np.percentile's default."""
+    position = q / 100 * (len(values) - 1)
+    low = int(position)
+    high = min(low + 1, len(values) - 1)
+    below, above = np.partition(values, (low, high))[[low, high]]
+    return float(below + (above - below) * (position - low))
 
 
 class _Search:
@@ -104,11 +131,11 @@ class _Search:
         self.basis = plane_basis(plane.normal)
         self.xy = points @ self.basis.T
         self.height = plane.heights(points)
-        self.tree = cKDTree(self.xy)
+        self.tree = cKDTree(self.xy, balanced_tree=False)  # built in half the time, queried no slower
 
     def within(self, centre_xy, radius: float) -> np.ndarray:
         """Indices of the points within radius (m, in the support plane) of centre_xy."""
-        return np.asarray(self.tree.query_ball_point(centre_xy, radius), dtype=int)
+        return np.asarray(self.tree.query_ball_point(centre_xy, radius, return_sorted=True), dtype=int)
 
     def top_at(self, seed: int, candidates: np.ndarray) -> TubeTop | None:
         """The tube top seeded by point `seed`, or None when its patch is not a tube top."""
@@ -118,7 +145,7 @@ class _Search:
         layer = near[self.height[near] >= self.height[seed] - 2 * o.top_tolerance_m]
         if layer.size < o.min_points:
             return None
-        top_height = float(np.percentile(self.height[layer], TOP_PERCENTILE))
+        top_height = _percentile(self.height[layer], TOP_PERCENTILE)
         patch = near[np.abs(self.height[near] - top_height) <= o.top_tolerance_m]
         if patch.size < o.min_points:
             return None
@@ -148,16 +175,13 @@ class _Search:
         flatness RMS (m) and the patch-plane normal."""
         pts = self.points[patch]
         centred = pts - pts.mean(axis=0)
-        _, spread, axes = np.linalg.svd(centred, full_matrices=False)
-        normal = axes[2]
-        if spread[1] < MIN_PATCH_SPREAD * spread[0]:  # a thin arc of a rim: its own plane is not defined
+        variance, axes = np.linalg.eigh(centred.T @ centred)  # ascending: the normal is the least-spread axis
+        normal = axes[:, 0]
+        if variance[1] < MIN_PATCH_SPREAD ** 2 * variance[2]:  # a thin arc of a rim: its own plane is not defined
             normal = self.plane.normal
         flat_rms = float(np.sqrt(np.mean((centred @ normal) ** 2)))
         xy = self.xy[patch]
-        try:
-            outline = xy[ConvexHull(xy).vertices]
-        except QhullError:
-            return None, 0.0, 1.0, flat_rms, normal
+        outline = xy[_hull_corners(xy)]
         if len(outline) < 5:
             return None, 0.0, 1.0, flat_rms, normal
         centre, radius, residual = fit_circle(outline)
@@ -233,6 +257,7 @@ def find_tube_tops(depth_m: np.ndarray, intrinsics: Intrinsics, options: TubeTop
 
 
 CONFIDENCE = load_confidence_map()
+COLLINEAR_SINE = 1e-9  # a hull point whose edges turn by less than this (sine) is on an edge
 MIN_PATCH_SPREAD = 0.3  # second over first singular value of a patch whose own plane is trusted
 UNSEEN_ISOLATION = 0.5
 MIN_COVER_POINTS = 3
