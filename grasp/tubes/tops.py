@@ -108,7 +108,8 @@ def _hull_corners(xy: np.ndarray) -> np.ndarray:
     their mean, in float32) without the points it keeps on the hull's straight edges."""
     index = cv2.convexHull((xy - xy.mean(axis=0)).astype(np.float32), returnPoints=False).ravel()
     hull = xy[index]
-    before, after = hull - np.roll(hull, 1, axis=0), np.roll(hull, -1, axis=0) - hull
+    edges = np.diff(hull, axis=0, append=hull[:1])  # edge i runs from corner i to corner i + 1
+    before, after = edges[np.arange(len(edges)) - 1], edges
     cross = before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0]
     return index[np.abs(cross) > COLLINEAR_SINE * np.hypot(*before.T) * np.hypot(*after.T)]
 
@@ -123,7 +124,8 @@ def _percentile(values: np.ndarray, q: float) -> float:
 
 
 class _Search:
-    """The state of one search: the cloud in support-plane coordinates (2-D position, height)."""
+    """The state of one search: the cloud in support-plane coordinates (2-D position, height), and the candidates
+    (the points more than min_height_m above the plane) indexed apart, since most look-ups want only them."""
 
     def __init__(self, points, plane, options: TubeTopOptions, intrinsics: Intrinsics):
         """Index the N x 3 camera-frame points (m) in the coordinates of the support plane."""
@@ -131,16 +133,24 @@ class _Search:
         self.basis = plane_basis(plane.normal)
         self.xy = points @ self.basis.T
         self.height = plane.heights(points)
-        self.tree = cKDTree(self.xy, balanced_tree=False)  # built in half the time, queried no slower
+        self.candidates = np.flatnonzero(self.height > options.min_height_m)
+        # Unbalanced trees: built in half the time, queried no slower.
+        self.tree = cKDTree(self.xy, balanced_tree=False)
+        self.candidate_tree = cKDTree(self.xy[self.candidates], balanced_tree=False)
 
     def within(self, centre_xy, radius: float) -> np.ndarray:
-        """Indices of the points within radius (m, in the support plane) of centre_xy."""
+        """Indices (ascending) of the points within radius (m, in the support plane) of centre_xy."""
         return np.asarray(self.tree.query_ball_point(centre_xy, radius, return_sorted=True), dtype=int)
+
+    def candidates_within(self, centre_xy, radius: float) -> np.ndarray:
+        """Indices (ascending) of the candidates within radius (m, in the support plane) of centre_xy."""
+        found = self.candidate_tree.query_ball_point(centre_xy, radius, return_sorted=True)
+        return self.candidates[np.asarray(found, dtype=int)]
 
     def top_at(self, seed: int, candidates: np.ndarray) -> TubeTop | None:
         """The tube top seeded by point `seed`, or None when its patch is not a tube top."""
         o = self.options
-        near = self.within(self.xy[seed], o.max_radius_m)
+        near = self.candidates_within(self.xy[seed], o.max_radius_m)
         near = near[candidates[near]]
         layer = near[self.height[near] >= self.height[seed] - 2 * o.top_tolerance_m]
         if layer.size < o.min_points:
@@ -151,7 +161,7 @@ class _Search:
             return None
         centre_xy, radius, roundness, flat_rms, normal = self._shape(patch)
         if centre_xy is not None:  # once more around the circle found, which the seed may sit at the edge of
-            around = self.within(centre_xy, min(radius, o.max_radius_m) + 0.002)
+            around = self.candidates_within(centre_xy, min(radius, o.max_radius_m) + 0.002)
             around = around[candidates[around] & (np.abs(self.height[around] - top_height) <= o.top_tolerance_m)]
             if around.size >= o.min_points:
                 patch = around
@@ -198,8 +208,9 @@ class _Search:
         return float(np.mean(self.height[ring] < top_height - o.drop_m))
 
     def _covered(self, centre_xy, radius, top_height) -> bool:
-        """Whether something stands above the top inside its circle (then it is a slice of a taller object)."""
-        inside = self.within(centre_xy, max(radius - 0.001, 0.001))
+        """Whether something stands above the top inside its circle (then it is a slice of a taller object); only
+        candidates can, as the top itself is one."""
+        inside = self.candidates_within(centre_xy, max(radius - 0.001, 0.001))
         return int(np.sum(self.height[inside] > top_height + self.options.top_tolerance_m + 0.001)) >= MIN_COVER_POINTS
 
     def _coverage(self, patch: np.ndarray, centre_xy: np.ndarray, radius: float) -> float:
@@ -229,15 +240,15 @@ def find_tube_tops(depth_m: np.ndarray, intrinsics: Intrinsics, options: TubeTop
                           min_radius_m=rack.tube_radius_m[0] - RADIUS_SLACK_M,
                           max_radius_m=rack.tube_radius_m[1] + RADIUS_SLACK_M)
     search = _Search(points, plane, options, intrinsics)
-    candidates = search.height > options.min_height_m
-    if not candidates.any():
+    if not search.candidates.size:
         raise TubeRefusal(f"no tube visible: nothing stands more than {1000 * options.min_height_m:.0f} mm above "
                           f"the {'rack top' if pose else 'support plane'}")
     edges = edge_strength(rgb) if rgb is not None else None
     tops = []
+    candidates = np.zeros(len(points), bool)
+    candidates[search.candidates] = True
     # The seeds in the order the search takes them: highest first (ties: the lower index), skipping those removed.
-    by_height = np.lexsort((np.arange(len(points)), -search.height))
-    order = iter(by_height[candidates[by_height]])
+    order = iter(search.candidates[np.lexsort((search.candidates, -search.height[search.candidates]))])
     for _ in range(options.max_seeds):
         seed = next((int(i) for i in order if candidates[i]), None)
         if seed is None:
@@ -249,9 +260,9 @@ def find_tube_tops(depth_m: np.ndarray, intrinsics: Intrinsics, options: TubeTop
             if edges is not None:
                 top = _checked_by_rim(top, edges, intrinsics, options)
             tops.append(top)
-            candidates[search.within(top.centre_cam_m @ search.basis.T, top.radius_m + 0.004)] = False
+            candidates[search.candidates_within(top.centre_cam_m @ search.basis.T, top.radius_m + 0.004)] = False
         else:
-            candidates[search.within(search.xy[seed], 0.002)] = False
+            candidates[search.candidates_within(search.xy[seed], 0.002)] = False
         candidates[seed] = False
     return sorted((replace(t, confidence=CONFIDENCE(t.score)) for t in tops), key=lambda t: -t.height_m)
 
