@@ -163,7 +163,7 @@ class _Search:
         if centre_xy is not None:  # once more around the circle found, which the seed may sit at the edge of
             around = self.candidates_within(centre_xy, min(radius, o.max_radius_m) + 0.002)
             around = around[candidates[around] & (np.abs(self.height[around] - top_height) <= o.top_tolerance_m)]
-            if around.size >= o.min_points:
+            if around.size >= o.min_points and not np.array_equal(around, patch):  # (the same patch: the same fit)
                 patch = around
                 centre_xy, radius, roundness, flat_rms, normal = self._shape(patch)
         if centre_xy is None or not o.min_radius_m <= radius <= o.max_radius_m or roundness > o.max_roundness:
