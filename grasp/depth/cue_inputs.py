@@ -51,6 +51,8 @@ def sigmoid(x: np.ndarray) -> np.ndarray:
 
 
 def softmax(x: np.ndarray, axis: int = 0) -> np.ndarray:
-    """Softmax along axis."""
-    e = np.exp(x - x.max(axis=axis, keepdims=True))
-    return e / e.sum(axis=axis, keepdims=True)
+    """Softmax along axis, computed on contiguous planes across that axis (reductions along a short strided axis,
+    such as the 3 classes of an H x W x 3 image, are several times slower)."""
+    planes = np.moveaxis(x, axis, 0).copy()
+    e = np.exp(planes - planes.max(axis=0))
+    return np.moveaxis(e / e.sum(axis=0), 0, axis)

@@ -78,6 +78,8 @@ class LearnedCues:
         mask = sigmoid(up[..., MASK][..., 0]) > self.mask_threshold
         boundary = softmax(up[..., BOUNDARIES], axis=-1)[..., 1]
         normals = up[..., NORMALS]
-        normals = normals / np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-6)
+        components = np.moveaxis(normals, -1, 0)  # the length summed over whole planes: as np.linalg.norm, faster
+        length = np.sqrt(np.sum(components * components, axis=0))
+        normals = normals / np.maximum(length, 1e-6)[..., None]
         return Cues(mask, normals.astype(np.float32), boundary.astype(np.float32), self.name, self.depth_prior_weight)
 

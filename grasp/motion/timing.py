@@ -9,6 +9,7 @@ respects the limits exactly at every checked instant; finite differences of the 
 
 from __future__ import annotations
 
+import functools
 import logging
 from dataclasses import dataclass
 
@@ -136,17 +137,23 @@ class Trajectory:
         return np.column_stack([t, self.state(t)[0]])
 
 
+@functools.lru_cache(maxsize=8)
+def _constraints(velocity: bytes, acceleration: bytes) -> tuple:
+    """toppra's joint velocity and acceleration constraints for limits given as float64 bytes (rad/s, rad/s^2),
+    made once per limits: toppra checks and formats its limits on every construction."""
+    v, a = np.frombuffer(velocity), np.frombuffer(acceleration)
+    return (toppra.constraint.JointVelocityConstraint(np.column_stack([-v, v])),
+            toppra.constraint.JointAccelerationConstraint(
+                np.column_stack([-a, a]), discretization_scheme=toppra.constraint.DiscretizationType.Interpolation))
+
+
 def time_optimal(spline: JointSpline, limits: MotionLimits, grid_count: int = 100) -> Trajectory:
     """The fastest rest-to-rest trajectory along the spline within the joint limits (see the module doc), on
     `grid_count` uniform intervals plus the spline's knots."""
-    velocity = toppra.constraint.JointVelocityConstraint(np.column_stack([-limits.velocity, limits.velocity]))
-    acceleration = toppra.constraint.JointAccelerationConstraint(
-        np.column_stack([-limits.acceleration, limits.acceleration]),
-        discretization_scheme=toppra.constraint.DiscretizationType.Interpolation)
     # Grid points include the spline's knots, where its second derivative has a kink.
     grid = np.union1d(np.linspace(spline.start, spline.end, grid_count + 1), spline.parameters)
-    instance = toppra.algorithm.TOPPRA([velocity, acceleration], _TopprPath(spline), gridpoints=grid,
-                                       solver_wrapper="seidel")
+    instance = toppra.algorithm.TOPPRA(list(_constraints(limits.velocity.tobytes(), limits.acceleration.tobytes())),
+                                       _TopprPath(spline), gridpoints=grid, solver_wrapper="seidel")
     instance.compute_parameterization(0.0, 0.0)
     data = instance.problem_data
     if data.return_code != toppra.algorithm.ParameterizationReturnCode.Ok or data.sd_vec is None:
