@@ -1262,7 +1262,7 @@ def cmd_trials(args) -> int:
     from grasp.pick.trial_calibration import sample_camera_file
 
     camera = args.intrinsics or sample_camera_file(args.out)
-    summaries = run_trials(args.host, args.count, args.seed, methods, camera, args.out, progress)
+    summaries = run_trials(args.host, args.count, args.seed, methods, camera, args.out, progress, args.resume)
     if args.json:
         print(json.dumps(summaries, indent=2))
     else:
@@ -1300,6 +1300,8 @@ def add_pick_commands(commands) -> None:
                         "embedded intrinsics sample boards)")
     trials.add_argument("--out", default="out/trials", type=num.output_folder,
                         help="folder for calibrations, log and PNGs")
+    trials.add_argument("--resume", action="store_true", help="skip the picks already in OUT/outcomes.jsonl and "
+                        "report every pick of these seeds there")
     trials.add_argument("--json", action="store_true", help="print the summaries as JSON")
     trials.set_defaults(func=cmd_trials)
 

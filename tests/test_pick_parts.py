@@ -13,7 +13,8 @@ from grasp.depth.camera import Intrinsics
 from grasp.pick.execute import arm_runs
 from grasp.pick.layout import parse_slot, read_layout
 from grasp.pick.mapping import calibration_covariance, tops_in_base
-from grasp.pick.trials import classify, wilson_interval
+from grasp.pick.record import append_record
+from grasp.pick.trials import classify, pending_picks, run_trials, wilson_interval
 from grasp.tubes.tops import TubeTop
 
 INTRINSICS = Intrinsics(615.0, 615.0, 320.0, 240.0, 640, 480)
@@ -92,6 +93,20 @@ def test_failure_classes_follow_the_world():
     assert classify(record(False, "no_object"), before, pushed) == "collision"
     assert classify(record(False, "no_object", error_m=0.02), before, before) == "detection_off"
     assert classify(record(True, None), before, before) == "slipped"
+
+
+def test_resumed_trials_skip_the_logged_picks_and_report_the_whole_log(tmp_path):
+    assert pending_picks(3, 5, ["raw", "fdc"], {(5, "raw"), (5, "fdc"), (6, "fdc")}) == [(1, 6, ["raw"]),
+                                                                                          (2, 7, ["raw", "fdc"])]
+    for seed, method, outcome in ((5, "raw", "success"), (5, "fdc", "collision"), (6, "raw", "success"),
+                                  (6, "fdc", "success"), (9, "raw", "slipped")):
+        append_record(tmp_path / "outcomes.jsonl", {"trial": seed - 5, "seed": seed, "method": method,
+                                                    "outcome": outcome, "record": record(outcome == "success", None)})
+    # Every requested pick is logged, so no cell starts (nothing listens on this host) and the log is the table.
+    summaries = run_trials("127.0.0.1", 2, 5, ["raw", "fdc"], None, tmp_path, resume=True)
+    by_method = {s["method"]: s for s in summaries}
+    assert (by_method["raw"]["trials"], by_method["raw"]["successes"]) == (2, 2)  # seed 9 is outside the request
+    assert (by_method["fdc"]["trials"], by_method["fdc"]["failures"]) == (2, {"collision": 1})
 
 
 def test_wilson_interval_brackets_the_rate():

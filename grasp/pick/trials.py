@@ -3,8 +3,8 @@
 One cell process serves all trials; trial i resets its world to seed S + i (new racks, tubes, looks and camera
 mount), calibrates that mount with the project's own pipeline (grasp.pick.trial_calibration, verified), and runs
 one pick per method, each on the same freshly reset world (each outcome is appended to outcomes.jsonl at once, so
-an interrupted run keeps what it measured; `summaries_from_outcomes` rebuilds the table). The world's truth
-decides:
+an interrupted run keeps what it measured; `summaries_from_outcomes` rebuilds the table, and a resumed run skips the
+(seed, method) picks the log already holds and reports the whole log). The world's truth decides:
 - success: the pick reported the tube placed and the world has it standing (tilt < MAX_STANDING_TILT_RAD) in a
   destination slot;
 - otherwise, the first that applies: not_detected (no trustworthy top), fault (robot or device fault),
@@ -152,49 +152,69 @@ def format_table(summaries: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def pending_picks(count: int, seed: int, methods: list[str], done: set) -> list[tuple[int, int, list[str]]]:
+    """(trial, cell seed, methods still to run) for each trial with something left, given the (seed, method)
+    picks already done."""
+    plan = [(trial, seed + trial, [m for m in methods if (seed + trial, m) not in done]) for trial in range(count)]
+    return [entry for entry in plan if entry[2]]
+
+
+def done_picks(path) -> set[tuple[int, str]]:
+    """The (cell seed, method) of every pick in an outcomes log (empty when there is no log)."""
+    return {(entry["seed"], entry["method"]) for entry in read_records(path)} if Path(path).exists() else set()
+
+
 def run_trials(host: str, count: int, seed: int, methods: list[str], camera_yaml, out_dir,
-               on_pick=None) -> list[dict]:
+               on_pick=None, resume: bool = False) -> list[dict]:
     """Run `count` trials of every method in one simulated cell on `host`; returns the per-method summaries.
-    on_pick(trial, method, outcome, record) is called after each pick."""
+    on_pick(trial, method, outcome, record) is called after each pick. With resume, the picks already in
+    out_dir/outcomes.jsonl are not run again (no cell is started when none is left) and the summaries cover every
+    pick of the requested seeds and methods in that log."""
     from sim.cell.launch import start_cell_process
     from sim.cell.world_client import WorldClient
     from sim.ur_emulator.faults import FaultClient
 
     out_dir = Path(out_dir)
+    outcomes_log = out_dir / "outcomes.jsonl"
+    plan = pending_picks(count, seed, methods, done_picks(outcomes_log) if resume else set())
     results = {name: MethodResult(name) for name in methods}
-    with start_cell_process(host, seed=seed) as cell, WorldClient(cell.host, timeout_s=30.0) as world:
-        for trial in range(count):
-            trial_seed = seed + trial
-            world.reset(trial_seed)
-            mount = np.asarray(world.world()["T_ee_cam_true"])
-            camera, handeye, _ = calibrate_for_mount(mount, camera_yaml, out_dir / f"seed_{trial_seed}", trial_seed)
-            for name in methods:
+    if plan:
+        with start_cell_process(host, seed=seed) as cell, WorldClient(cell.host, timeout_s=30.0) as world:
+            for trial, trial_seed, names in plan:
                 world.reset(trial_seed)
-                with FaultClient(cell.host) as faults:
-                    faults.inject("clear")
-                request = PickRequest(host, host, f"sim:{host}", camera, handeye, method=name,
-                                      log_path=out_dir / "trials.jsonl", png_dir=out_dir / "png" / name,
-                                      place=(0, 0), connect_timeout_s=30.0)
-                before = world.tubes()
-                session = open_session(request)
-                try:
-                    record = pick_once(session)
-                finally:
-                    session.close()
-                outcome = classify(record, before, world.tubes())
-                results[name].add(outcome, record)
-                append_record(out_dir / "outcomes.jsonl", {"trial": trial, "seed": trial_seed, "method": name,
-                                                           "outcome": outcome, "record": record})
-                if on_pick is not None:
-                    on_pick(trial, name, outcome, record)
+                mount = np.asarray(world.world()["T_ee_cam_true"])
+                camera, handeye, _ = calibrate_for_mount(mount, camera_yaml, out_dir / f"seed_{trial_seed}",
+                                                         trial_seed)
+                for name in names:
+                    world.reset(trial_seed)
+                    with FaultClient(cell.host) as faults:
+                        faults.inject("clear")
+                    request = PickRequest(host, host, f"sim:{host}", camera, handeye, method=name,
+                                          log_path=out_dir / "trials.jsonl", png_dir=out_dir / "png" / name,
+                                          place=(0, 0), connect_timeout_s=30.0)
+                    before = world.tubes()
+                    session = open_session(request)
+                    try:
+                        record = pick_once(session)
+                    finally:
+                        session.close()
+                    outcome = classify(record, before, world.tubes())
+                    results[name].add(outcome, record)
+                    append_record(outcomes_log, {"trial": trial, "seed": trial_seed, "method": name,
+                                                 "outcome": outcome, "record": record})
+                    if on_pick is not None:
+                        on_pick(trial, name, outcome, record)
+    if resume:
+        return summaries_from_outcomes(outcomes_log, methods, seeds=range(seed, seed + count))
     return [results[name].summary() for name in methods]
 
 
-def summaries_from_outcomes(path, methods=None) -> list[dict]:
-    """The per-method summaries of an outcomes log (what run_trials appends after each pick)."""
+def summaries_from_outcomes(path, methods=None, seeds=None) -> list[dict]:
+    """The per-method summaries of an outcomes log (what run_trials appends after each pick), optionally only of
+    the given methods and cell seeds."""
     results = {}
     for entry in read_records(path):
-        if methods is None or entry["method"] in methods:
+        if (methods is None or entry["method"] in methods) and (seeds is None or entry["seed"] in seeds):
             results.setdefault(entry["method"], MethodResult(entry["method"])).add(entry["outcome"], entry["record"])
     order = [m for m in PICK_METHODS if m in results]
     return [results[m].summary() for m in order]
