@@ -216,7 +216,7 @@ def _perceive(session: PickSession, capture, truth, timings: dict):
     T_base_ee = _flange_pose(session.kinematics, capture.q_rad)
     perception = perceive(session.method, capture.frame.rgb, capture.frame.depth_m, session.intrinsics, T_base_ee,
                           session.T_ee_cam, session.sigma_t, session.sigma_r, truth,
-                          rack=session.layout.source.description())
+                          rack=session.layout.source.description(), T_base_rack=session.layout.source.T_base_rack)
     timings["completion"], timings["tops"] = perception.completion_s, perception.tops_s
     return perception
 

@@ -22,7 +22,7 @@ from grasp.depth.method_names import PICK_METHODS  # noqa: F401 - the names, kep
 from grasp.depth.pipeline import CompletionOptions
 from grasp.pick.errors import PickFailed
 from grasp.pick.mapping import DetectedTube, tops_in_base
-from grasp.tubes.rack import RackDescription
+from grasp.tubes.rack import RackDescription, RackPose
 from grasp.tubes.tops import TubeRefusal, TubeTopOptions, find_tube_tops
 
 
@@ -64,19 +64,28 @@ class Perception:
 
 def perceive(method: Method, rgb, raw_depth, intrinsics: Intrinsics, T_base_ee, T_ee_cam, sigma_translation_m,
              sigma_rotation_rad, truth: GroundTruth | None = None,
-             tube_options: TubeTopOptions = TubeTopOptions(), rack: RackDescription | None = None) -> Perception:
+             tube_options: TubeTopOptions = TubeTopOptions(), rack: RackDescription | None = None,
+             T_base_rack: np.ndarray | None = None) -> Perception:
     """Complete the depth (values below the trusted range dropped), find the tube tops (over the holes of the
-    source rack when its description is given) and map the trustworthy ones (confidence >= the finder's minimum)
-    to the base frame. PickFailed(not_detected) when the finder refuses or finds nothing trustworthy."""
+    source rack when its description is given: placed by its layout pose T_base_rack through the calibrated chain
+    when that is given too, else searched for in the depth; with a method's cues, also from the glass's
+    silhouettes) and map the trustworthy ones (confidence >= the finder's minimum) to the base frame.
+    PickFailed(not_detected) when the finder refuses or finds nothing trustworthy."""
     frame = RgbdFrame("capture", rgb, np.asarray(raw_depth, dtype=np.float32), intrinsics, truth)
     clock = time.perf_counter()
-    depth = np.array(method.run(frame, {}), dtype=np.float32)
+    cues_of_frame: dict = {}
+    depth = np.array(method.run(frame, cues_of_frame), dtype=np.float32)
     # Depth the sensor could not have measured (the solver's unanchored regions run towards zero) is no depth.
     depth[~(depth >= CompletionOptions.min_depth_m)] = 0.0
     completion_s = time.perf_counter() - clock
     clock = time.perf_counter()
+    pose = None
+    if rack is not None and T_base_rack is not None:
+        T_cam_base = np.linalg.inv(np.asarray(T_base_ee) @ np.asarray(T_ee_cam))
+        pose = RackPose(T_cam_base @ np.asarray(T_base_rack), rack, 0)
     try:
-        tops = find_tube_tops(depth, intrinsics, tube_options, rack)
+        cues = cues_of_frame.get(method.cues.name) if method.cues is not None else None
+        tops = find_tube_tops(depth, intrinsics, tube_options, rack, cues=cues, rack_pose=pose)
     except TubeRefusal as exc:
         raise PickFailed("not_detected", f"no tube found ({method.name} depth): {exc}") from None
     tops = [t for t in tops if t.confidence >= tube_options.min_confidence]

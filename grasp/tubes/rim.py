@@ -36,7 +36,7 @@ def edge_strength(rgb: np.ndarray) -> np.ndarray:
     return np.dstack([cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3)])
 
 
-def _project(points: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+def project(points: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     """Pixel coordinates (u, v) of camera-frame points (..., 3)."""
     z = np.maximum(points[..., 2], 1e-6)
     return np.stack([intrinsics.fx * points[..., 0] / z + intrinsics.cx,
@@ -55,7 +55,7 @@ def rim_estimate(edges: np.ndarray, intrinsics: Intrinsics, centre: np.ndarray, 
     ring = np.column_stack([np.cos(angles), np.sin(angles)]) @ basis  # RIM_SAMPLES x 3
     centres = centre + shifts @ basis  # S x 3
     outline = centres[:, None, None, :] + radii[None, :, None, None] * ring[None, None]  # S x R x A x 3
-    pixels = _project(outline, intrinsics).astype(np.float32)
+    pixels = project(outline, intrinsics).astype(np.float32)
     tangent = np.roll(pixels, -1, axis=2) - np.roll(pixels, 1, axis=2)
     across = np.stack([tangent[..., 1], -tangent[..., 0]], -1)
     across /= np.maximum(np.linalg.norm(across, axis=-1, keepdims=True), 1e-9)

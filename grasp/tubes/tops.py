@@ -12,7 +12,9 @@ patch reaches its rim, so a capped disk and an open rim's annulus count alike), 
 With a rack description (grasp.tubes.rack) the support plane is the rack's top, the radius bounds are the rack's
 tube radii, and a top must stand over a hole of the rack's grid (within the tilt its hole allows). With the colour
 image, each top's centre is estimated a second time from its rim (grasp.tubes.rim); the score then also carries
-the agreement of the two estimates. The confidence is the score mapped through a calibration fitted on rendered
+the agreement of the two estimates. With a rack and the frame's cues (transparency mask, occlusion boundaries),
+the holes left without a top are searched for the silhouettes of glass tubes that the depth does not rebuild
+(grasp.tubes.silhouette); such a top carries the 1-sigma of its height. The confidence is the score mapped through a calibration fitted on rendered
 scenes (grasp.tubes.calibration): it estimates the probability that the centre is within 3 mm of the truth.
 """
 
@@ -20,14 +22,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from grasp.depth.camera import Intrinsics
+from grasp.depth.cues import Cues
 from grasp.tubes.calibration import load_confidence_map
 from grasp.tubes.cloud import TubeRefusal, check_plausible, depth_to_cloud, support_plane
 from grasp.tubes.rack import RackDescription, RackPose, locate_rack, plane_basis
 from grasp.tubes.rim import edge_strength, rim_estimate
+from grasp.tubes.silhouette import silhouette_tops
 
 __all__ = ["TubeRefusal", "TubeTop", "TubeTopOptions", "find_tube_tops", "grasp_target"]
 
@@ -59,7 +64,8 @@ class TubeTop:
     """A tube top: centre (camera frame, OpenCV axes, m), radius (m), height above the support plane (m),
     top-plane normal (camera frame, toward the camera side), confidence in [0, 1] (the estimated probability that
     the centre is within 3 mm), its point count, its hole (row, col) in the rack, the distance (m) between its depth
-    and colour estimates, and the raw score the confidence is mapped from."""
+    and colour estimates, the raw score the confidence is mapped from, and the 1-sigma (m) of its height when it
+    was found from a silhouette (None: from depth)."""
 
     centre_cam_m: np.ndarray
     radius_m: float
@@ -70,6 +76,7 @@ class TubeTop:
     hole: tuple[int, int] | None = None
     rim_shift_m: float | None = None
     score: float | None = None
+    height_sigma_m: float | None = None
 
     def as_dict(self) -> dict:
         """Plain numbers for YAML/JSON (metres); the hole (row, col) of the rack and the distance between the depth
@@ -81,6 +88,8 @@ class TubeTop:
             out["hole"] = list(self.hole)
         if self.rim_shift_m is not None:
             out["rim_shift_m"] = round(self.rim_shift_m, 5)
+        if self.height_sigma_m is not None:
+            out["height_sigma_m"] = round(self.height_sigma_m, 5)
         return out
 
 
@@ -188,27 +197,37 @@ class _Search:
 
 
 def find_tube_tops(depth_m: np.ndarray, intrinsics: Intrinsics, options: TubeTopOptions = TubeTopOptions(),
-                   rack: RackDescription | None = None, rgb: np.ndarray | None = None) -> list[TubeTop]:
+                   rack: RackDescription | None = None, rgb: np.ndarray | None = None,
+                   cues: Cues | None = None, rack_pose: RackPose | None = None) -> list[TubeTop]:
     """Every tube top found in completed depth (metres), highest first. With a rack description the tops are
-    searched over the rack's holes; with the colour image (RGB uint8, the depth's size) each centre is checked
-    against its rim. Refuses (TubeRefusal) when the depth is implausible or no tube stands above the support
-    plane."""
+    searched over the rack's holes, and with the frame's cues (their mask and occlusion boundaries, the depth's
+    size) also the silhouettes over the holes left empty; with the colour image (RGB uint8, the depth's size)
+    each centre found in depth is checked against its rim. A known rack pose (e.g. the cell layout's, through the
+    calibrated chain) places the rack instead of the search in depth. Refuses (TubeRefusal) when the depth is
+    implausible or no tube is found standing above the support plane."""
     intrinsics.check_image(depth_m.shape)
-    cloud = depth_to_cloud(check_plausible(depth_m), intrinsics, options.voxel_m)
-    plane = support_plane(cloud, options.plane_distance_m)
+    depth_m = check_plausible(depth_m)
+    if cues is not None and (rack is not None or rack_pose is not None):
+        # The glass is searched as silhouettes; its completed depth would only seed false tops above the caps.
+        glass = cv2.dilate(cues.mask.astype(np.uint8), np.ones((GLASS_MARGIN_PX, GLASS_MARGIN_PX), np.uint8)) > 0
+        depth_m = np.where(glass, 0.0, depth_m)
+    cloud = depth_to_cloud(depth_m, intrinsics, options.voxel_m)
     points = np.asarray(cloud.points)
-    pose = None
-    if rack is not None:
-        pose = locate_rack(points, rack, plane, 1.0 / _footprint_m(options, intrinsics, points) ** 2)
+    pose = rack_pose
+    if pose is None:
+        plane = support_plane(cloud, options.plane_distance_m)
+        if rack is not None:
+            pose = locate_rack(points, rack, plane, 1.0 / _footprint_m(options, intrinsics, points) ** 2)
+    if pose is not None:
+        rack = pose.description
         plane = pose.plane
         options = replace(options, min_height_m=min(options.min_height_m, RACK_MIN_HEIGHT_M),
                           min_radius_m=rack.tube_radius_m[0] - RADIUS_SLACK_M,
                           max_radius_m=rack.tube_radius_m[1] + RADIUS_SLACK_M)
     search = _Search(points, plane, options, intrinsics)
     candidates = search.height > options.min_height_m
-    if not candidates.any():
-        raise TubeRefusal(f"no tube visible: nothing stands more than {1000 * options.min_height_m:.0f} mm above "
-                          f"the {'rack top' if pose else 'support plane'}")
+    if not candidates.any() and (cues is None or pose is None):
+        raise TubeRefusal(_nothing_stands(options, pose))
     edges = edge_strength(rgb) if rgb is not None else None
     tops = []
     # The seeds in the order the search takes them: highest first (ties: the lower index), skipping those removed.
@@ -229,7 +248,25 @@ def find_tube_tops(depth_m: np.ndarray, intrinsics: Intrinsics, options: TubeTop
         else:
             candidates[search.within(search.xy[seed], 0.002)] = False
         candidates[seed] = False
+    if cues is not None and pose is not None:
+        # A hole keeps its top from depth when that top is trustworthy; an untrustworthy one gives way to the
+        # hole's silhouette.
+        taken = {t.hole for t in tops if CONFIDENCE(t.score) >= options.min_confidence}
+        seen = [TubeTop(found["centre_cam_m"], found["radius_m"], found["height_m"], pose.plane.normal,
+                        found["score"], found["points"], found["hole"], score=found["score"],
+                        height_sigma_m=found["height_sigma_m"])
+                for found in silhouette_tops(cues.mask, cues.boundary_probability, intrinsics, pose, taken)]
+        replaced = {t.hole for t in seen}
+        tops = [t for t in tops if t.hole is None or t.hole not in replaced] + seen
+        if not tops and not candidates.any():
+            raise TubeRefusal(_nothing_stands(options, pose))
     return sorted((replace(t, confidence=CONFIDENCE(t.score)) for t in tops), key=lambda t: -t.height_m)
+
+
+def _nothing_stands(options: TubeTopOptions, pose: RackPose | None) -> str:
+    """The refusal when no point stands high enough above the support (and no silhouette was found)."""
+    return (f"no tube visible: nothing stands more than {1000 * options.min_height_m:.0f} mm above the "
+            f"{'rack top' if pose else 'support plane'}")
 
 
 CONFIDENCE = load_confidence_map()
@@ -238,7 +275,8 @@ UNSEEN_ISOLATION = 0.5
 MIN_COVER_POINTS = 3
 TOP_PERCENTILE = 80  # of the highest layer's heights: an open rim's lip, not the inside seen through it
 RACK_MIN_HEIGHT_M = 0.008  # a tube top stands at least this far above the rack's top
-RADIUS_SLACK_M = 0.0015  # the fitted radius of a top may miss the rack's tube radii by this much
+RADIUS_SLACK_M = 0.0015
+GLASS_MARGIN_PX = 5  # the transparency mask's dilation left out of the depth search with silhouettes  # the fitted radius of a top may miss the rack's tube radii by this much
 
 
 def _footprint_m(options: TubeTopOptions, intrinsics: Intrinsics, points: np.ndarray) -> float:

@@ -1,0 +1,120 @@
+"""Tube tops from the transparency mask over a located rack: the tubes whose glass no completion rebuilds.
+
+A thin open tube seen from above is a few pixels of rim in depth, so depth-only search misses most of them; its
+silhouette in the transparency mask, though, runs from the hole it stands in to its top. Each hole without a
+top found in depth is tried as the foot of an upright tube (its axis along the rack's normal through the hole's
+centre on the top face):
+1. occupied when the mask covers the projected axis over most of the lowest OCCUPIED_SPAN_M above the top;
+2. the silhouette is followed up the axis (the image point of the rim's far side) until the mask has ended for
+   more than MASK_GAP_M;
+3. the top is the height, up to there, whose rim circle (for each tube radius of the rack's range) lies best on
+   the occlusion boundaries: the middle of the first plateau of the best support;
+4. the height's 1-sigma is RIM_SIGMA_PX over the parallax (the image motion of the top per metre of height): a tube
+   seen end-on, under the camera, has a well-placed centre and an uncertain height.
+The score is the rim's boundary support times the occupancy times the probability, from that sigma, that the
+height is within CLOSE_M; the finder's confidence map turns it into a confidence like any other top's.
+"""
+
+from __future__ import annotations
+
+from math import erf, sqrt
+
+import cv2
+import numpy as np
+
+from grasp.depth.camera import Intrinsics
+from grasp.tubes.calibration import CLOSE_M
+from grasp.tubes.rack import RackPose, plane_basis
+from grasp.tubes.rim import project
+
+HEIGHT_STEP_M = 0.0005
+MAX_HEIGHT_M = 0.17  # above the rack's top
+OCCUPIED_SPAN_M = (0.003, 0.02)
+MIN_OCCUPIED = 0.6  # share of the lowest span the mask must cover
+MASK_GAP_M = 0.002
+MIN_TOP_HEIGHT_M = 0.015
+RIM_SAMPLES = 32
+RIM_SIGMA_PX = 1.0
+BOUNDARY_DILATION_PX = 3
+
+
+def _sample(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """Nearest-pixel values of a float32 image at (..., 2) pixel coordinates (0 outside)."""
+    flat = pixels.reshape(-1, 2).astype(np.float32)
+    values = cv2.remap(image, flat[:, :1], flat[:, 1:], cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                       borderValue=0)
+    return values.reshape(pixels.shape[:-1])
+
+
+def _first_plateau_middle(support: np.ndarray) -> int:
+    """Index in the middle of the first run of the best values of support."""
+    best = support >= support.max()
+    first = int(np.argmax(best))
+    last = first
+    while last + 1 < len(best) and best[last + 1]:
+        last += 1
+    return (first + last) // 2
+
+
+def silhouette_tops(mask: np.ndarray, boundary_probability: np.ndarray, intrinsics: Intrinsics, pose: RackPose,
+                    taken: set) -> list[dict]:
+    """The tops standing in the rack's holes that are not in `taken` ((row, col) pairs), from the mask (H x W
+    bool) and the occlusion-boundary probability (H x W in [0, 1]): a dict per top with centre_cam_m (m),
+    radius_m, height_m (above the rack top), height_sigma_m, hole (row, col), score and points (the mask pixels
+    on its axis)."""
+    rack = pose.description
+    normal = pose.T_cam_rack[:3, 2]
+    mask_f = np.asarray(mask, dtype=np.float32)
+    kernel = np.ones((BOUNDARY_DILATION_PX, BOUNDARY_DILATION_PX), np.uint8)
+    boundary = cv2.dilate(np.asarray(boundary_probability, dtype=np.float32), kernel)
+    heights = np.arange(0.0, MAX_HEIGHT_M, HEIGHT_STEP_M)
+    low = (heights > OCCUPIED_SPAN_M[0]) & (heights < OCCUPIED_SPAN_M[1])
+    radii = np.array([rack.tube_radius_m[0], np.mean(rack.tube_radius_m), rack.tube_radius_m[1]])
+    angles = np.linspace(0, 2 * np.pi, RIM_SAMPLES, endpoint=False)
+    ring = np.column_stack([np.cos(angles), np.sin(angles)]) @ plane_basis(normal)
+    gap = int(round(MASK_GAP_M / HEIGHT_STEP_M))
+    tops = []
+    for index, foot in enumerate(pose.holes_cam()):
+        hole = (index // rack.cols, index % rack.cols)
+        if hole in taken:
+            continue
+        axis = foot + heights[:, None] * normal
+        on_axis = _sample(mask_f, project(axis, intrinsics)) > 0
+        occupancy = float(on_axis[low].mean())
+        if occupancy < MIN_OCCUPIED:
+            continue
+        away = axis / np.linalg.norm(axis, axis=1, keepdims=True)
+        away -= (away @ normal)[:, None] * normal
+        away /= np.maximum(np.linalg.norm(away, axis=1, keepdims=True), 1e-9)
+        far_side = _sample(mask_f, project(axis + radii[1] * away, intrinsics)) > 0
+        end = _silhouette_end(far_side, heights, gap)
+        candidates = np.nonzero((heights >= MIN_TOP_HEIGHT_M) & (heights <= heights[end] + MASK_GAP_M))[0]
+        if not len(candidates):
+            continue
+        rims = axis[candidates][:, None, None, :] + radii[None, :, None, None] * ring[None, None]
+        support = _sample(boundary, project(rims, intrinsics)).mean(axis=2)  # candidates x radii
+        best_radius = int(np.argmax(support.max(axis=0)))
+        chosen = candidates[_first_plateau_middle(support[:, best_radius])]
+        pixels = project(axis[chosen:chosen + 2], intrinsics)
+        parallax_px_per_m = float(np.linalg.norm(pixels[1] - pixels[0])) / HEIGHT_STEP_M
+        sigma = RIM_SIGMA_PX / max(parallax_px_per_m, 1e-6)
+        within = erf(CLOSE_M / (sigma * sqrt(2)))
+        score = float(support[:, best_radius].max()) * occupancy * within
+        tops.append({"centre_cam_m": axis[chosen], "radius_m": float(radii[best_radius]),
+                     "height_m": float(heights[chosen]), "height_sigma_m": float(sigma), "hole": hole,
+                     "score": score, "points": int(on_axis[:chosen + 1].sum())})
+    return tops
+
+
+def _silhouette_end(on: np.ndarray, heights: np.ndarray, gap: int) -> int:
+    """Index of the last sample of the silhouette's first run (misses of up to `gap` samples bridged), counted
+    from the first sample above the lowest span's start."""
+    end, misses = 0, 0
+    for i in np.nonzero(heights > OCCUPIED_SPAN_M[0])[0]:
+        if on[i]:
+            end, misses = i, 0
+        else:
+            misses += 1
+            if misses > gap:
+                break
+    return int(end)
