@@ -71,7 +71,7 @@ def frame_to_trajectory(method, world, layout, arm, q_view, intrinsics, frame, o
     except PickFailed as exc:  # a frame without a trustworthy top counts as a miss
         return {"ok": False, "reason": str(exc), "total": time.perf_counter() - start}
     clock = time.perf_counter()
-    scene = pick_scene(layout, perception.tubes)
+    scene = pick_scene(layout, perception.obstacles)
     plan = None
     for tube in nearest_first(perception.tubes, arm.forward(q_view)[:2, 3]):
         plan, _ = plan_pick(scene, arm, layout, tube, q_view, (0, 0), options, limits)

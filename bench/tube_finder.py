@@ -31,11 +31,15 @@ from grasp.tubes.evaluate import format_calibration, format_tube_table, read_sce
 from grasp.tubes.tops import TubeTopOptions, find_tube_tops  # noqa: E402
 
 COMPLETED = ["ours-learned", "ours-oracle", "ours-geometric", "fdc"]
+SILHOUETTES = ["ours-learned", "ours-oracle"]
 
 
-def depth_sources(names=COMPLETED) -> dict:
-    """{label: frame -> depth}: the ground truth and the named completion methods."""
-    return {"ground truth": lambda frame: np.nan_to_num(frame.truth.depth), **method_depth_sources(names)}
+def depth_sources(names=COMPLETED, silhouettes=SILHOUETTES) -> dict:
+    """{label: frame -> depth}: the ground truth and the named completion methods, and those methods again with
+    the finder also searching their cues' silhouettes."""
+    with_cues = method_depth_sources(silhouettes, with_cues=True)
+    return {"ground truth": lambda frame: np.nan_to_num(frame.truth.depth), **method_depth_sources(names),
+            **{f"{name} + silhouettes": source for name, source in with_cues.items()}}
 
 
 def fit(folder: Path, count: int) -> None:

@@ -93,9 +93,10 @@ def format_table(results: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
-def method_depth_sources(names, methods=None) -> dict:
-    """{name: frame -> completed depth (m)} for the named methods; consecutive calls on the same frame share its
-    cues, so each cue is computed once per frame whatever the number of methods."""
+def method_depth_sources(names, methods=None, with_cues: bool = False) -> dict:
+    """{name: frame -> completed depth (m)} for the named methods, or with_cues {name: frame -> (depth, the cues
+    it was completed with or None)}; consecutive calls on the same frame share its cues, so each cue is computed
+    once per frame whatever the number of methods."""
     methods = methods or build_methods()
     state = {"frame": None, "cues": {}}
 
@@ -103,7 +104,11 @@ def method_depth_sources(names, methods=None) -> dict:
         def run(frame):
             if state["frame"] != frame.name:
                 state["frame"], state["cues"] = frame.name, {}
-            return methods[name].run(frame, state["cues"])
+            depth = methods[name].run(frame, state["cues"])
+            if not with_cues:
+                return depth
+            cues = methods[name].cues
+            return depth, state["cues"].get(cues.name) if cues is not None else None
         return run
 
     return {name: source(name) for name in names}

@@ -23,7 +23,7 @@ from grasp.gripper.pgi import GripperError, PgiGripper
 from grasp.kinematics.ur_kinematics import URKinematics
 from grasp.motion.robot_geometry import GripperModel
 from grasp.pick import execute
-from grasp.pick.capture import capture_at_rest
+from grasp.pick.capture import GRAB_TIMEOUT_S, capture_at_rest
 from grasp.pick.errors import PickFailed
 from grasp.pick.layout import CellLayout, layout_from_world, read_layout
 from grasp.pick.perception import completion_method, nearest_first, perceive
@@ -34,6 +34,7 @@ from grasp.robot.errors import RobotError
 from grasp.robot.link import RobotLink
 
 SOFTWARE = "grasp-pick 1"
+PHOTOREAL_GRAB_TIMEOUT_S = 90.0  # a path-traced 640x480 frame takes 4 s on a quiet machine, far longer under load
 
 
 @dataclass(frozen=True)
@@ -41,8 +42,9 @@ class PickRequest:
     """What to pick and how: hosts, camera spec, calibration files, tube choice ("nearest", "all" or a detection
     index), destination slot (row, col; None: the first free one), completion method, dry run, output paths, and
     the layout file (None: from the simulated cell's world port), the verification record (None: beside the
-    hand-eye file), the naive stop-at-every-waypoint executor instead of servoJ streams, and the robot's connect
-    timeout (s)."""
+    hand-eye file), the naive stop-at-every-waypoint executor instead of servoJ streams, the robot's connect
+    timeout (s), and the samples per pixel of path-traced colour frames from the simulated cell's camera (0: its
+    fast shading; the learned cues are measured on path-traced frames)."""
 
     robot_host: str
     gripper_host: str
@@ -59,6 +61,7 @@ class PickRequest:
     verification_record: Path | None = None
     naive: bool = False
     connect_timeout_s: float = 20.0
+    photoreal_spp: int = 0
 
 
 @dataclass
@@ -120,7 +123,8 @@ def open_session(request: PickRequest) -> PickSession:
         opened.append(gripper)
         if not gripper.status().initialised:
             gripper.initialize()
-        camera = open_frame_source(request.camera)
+        camera = open_frame_source(request.camera, **({"photoreal_spp": request.photoreal_spp}
+                                                      if request.photoreal_spp else {}))
         opened.append(camera)
         world = None
         if kind == "sim":
@@ -173,7 +177,9 @@ def _observe(session: PickSession, timings: dict):
 
 def _capture(session: PickSession, timings: dict):
     """Capture at rest: (capture, the true tubes and the frame's ground truth in simulation, else None)."""
-    capture = execute.robot_step(lambda: capture_at_rest(session.link, session.camera), "the capture")
+    grab_timeout_s = PHOTOREAL_GRAB_TIMEOUT_S if session.request.photoreal_spp else GRAB_TIMEOUT_S
+    capture = execute.robot_step(lambda: capture_at_rest(session.link, session.camera, grab_timeout_s),
+                                 "the capture")
     timings["steady_wait"] = capture.steady_wait_s
     truth, true_tubes = None, _from_world(session.world.tubes, "tubes") if session.world is not None else None
     if session.request.method == "oracle":
@@ -250,7 +256,7 @@ def _free_slot(session: PickSession) -> tuple:
 def _plan(session: PickSession, perception, q_start, timings: dict):
     """The first candidate tube with a full grasp-and-place plan; PickFailed(unreachable) naming why none has."""
     clock = time.perf_counter()
-    scene = pick_scene(session.layout, perception.tubes, session.placed)
+    scene = pick_scene(session.layout, perception.obstacles, session.placed)
     slot = _free_slot(session)
     reasons = []
     for tube in _candidates(session, perception.tubes, q_start):

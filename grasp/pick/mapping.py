@@ -63,8 +63,13 @@ def calibration_covariance(p_ee, R_base_ee, sigma_translation_m, sigma_rotation_
 
 
 def detection_covariance(top: TubeTop, intrinsics: Intrinsics, R_base_cam) -> np.ndarray:
-    """Base-frame covariance (m^2) of a detected top centre from the point footprint and the D435 depth noise."""
+    """Base-frame covariance (m^2) of a detected top centre: from the point footprint and the D435 depth noise, or
+    for a top found from its silhouette, a pixel across the view and its height's 1-sigma along its axis."""
     z = float(top.centre_cam_m[2])
+    if top.height_sigma_m is not None:
+        lateral = z / intrinsics.fx
+        axis = R_base_cam @ top.normal_cam
+        return lateral ** 2 * (np.eye(3) - np.outer(axis, axis)) + top.height_sigma_m ** 2 * np.outer(axis, axis)
     lateral = z / intrinsics.fx / np.sqrt(max(top.points, 1))
     axial = z ** 2 * D435_SUBPIXEL_PX / (intrinsics.fx * D435_BASELINE_M)
     return R_base_cam @ np.diag([lateral ** 2, lateral ** 2, axial ** 2]) @ R_base_cam.T

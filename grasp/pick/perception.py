@@ -9,7 +9,7 @@ same with the simulated cell's ground-truth cues: the upper bound, only in simul
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -54,12 +54,20 @@ def completion_method(name: str, options: CompletionOptions = CompletionOptions(
 
 @dataclass(frozen=True)
 class Perception:
-    """What one frame gave: the completed depth (m), the tubes in the base frame, and the stage times (s)."""
+    """What one frame gave: the completed depth (m), the trustworthy tubes in the base frame (the targets), the
+    stage times (s), and the tubes seen standing but not trustworthy enough to pick (silhouettes whose height the
+    view leaves uncertain; obstacles only)."""
 
     depth_m: np.ndarray
     tubes: list
     completion_s: float
     tops_s: float
+    uncertain: list = field(default_factory=list)
+
+    @property
+    def obstacles(self) -> list:
+        """Every tube seen, trustworthy or not: what the collision scene must hold."""
+        return self.tubes + self.uncertain
 
 
 def perceive(method: Method, rgb, raw_depth, intrinsics: Intrinsics, T_base_ee, T_ee_cam, sigma_translation_m,
@@ -88,12 +96,14 @@ def perceive(method: Method, rgb, raw_depth, intrinsics: Intrinsics, T_base_ee, 
         tops = find_tube_tops(depth, intrinsics, tube_options, rack, cues=cues, rack_pose=pose)
     except TubeRefusal as exc:
         raise PickFailed("not_detected", f"no tube found ({method.name} depth): {exc}") from None
-    tops = [t for t in tops if t.confidence >= tube_options.min_confidence]
+    # Untrustworthy silhouettes still show a tube standing in its hole: obstacles, not targets.
+    kept = [t for t in tops if t.confidence >= tube_options.min_confidence or t.height_sigma_m is not None]
     tops_s = time.perf_counter() - clock
-    if not tops:
+    seen = tops_in_base(kept, T_base_ee, T_ee_cam, intrinsics, sigma_translation_m, sigma_rotation_rad)
+    tubes = [t for t in seen if t.confidence >= tube_options.min_confidence]
+    if not tubes:
         raise PickFailed("not_detected", f"no tube found ({method.name} depth): no trustworthy tube top")
-    tubes = tops_in_base(tops, T_base_ee, T_ee_cam, intrinsics, sigma_translation_m, sigma_rotation_rad)
-    return Perception(depth, tubes, completion_s, tops_s)
+    return Perception(depth, tubes, completion_s, tops_s, [t for t in seen if t not in tubes])
 
 
 def nearest_first(tubes: list[DetectedTube], point_xy) -> list[DetectedTube]:

@@ -72,11 +72,13 @@ def _placed_shapes(layout: CellLayout, placed) -> list:
 
 
 def pick_scene(layout: CellLayout, tubes: list[DetectedTube], placed=()) -> Scene:
-    """Table, racks and every detected tube (standing on its hole's floor, widened by INFLATION_SIGMAS)."""
+    """Table, racks and every detected tube (standing on its hole's floor, widened by INFLATION_SIGMAS and, when
+    its height is uncertain (found from a silhouette), made taller by as many sigmas of its height)."""
     floor = layout.source.top_z - layout.source.depth_m
     scene = furniture_scene(layout, placed, unseen_tubes=False)
     standing = tuple(Tube(t.name, float(t.top_base_m[0]), float(t.top_base_m[1]),
-                          t.radius_m + INFLATION_SIGMAS * t.sigma_xy_m, floor, float(t.top_base_m[2]))
+                          t.radius_m + INFLATION_SIGMAS * t.sigma_xy_m, floor,
+                          float(t.top_base_m[2]) + INFLATION_SIGMAS * (t.top.height_sigma_m or 0.0))
                      for t in tubes)
     return Scene(scene.robot, scene.clearance_m, scene.gripper, scene.table, scene.rack, standing, scene.obstacles)
 

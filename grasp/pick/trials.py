@@ -2,7 +2,8 @@
 
 One cell process serves all trials; trial i resets its world to seed S + i (new racks, tubes, looks and camera
 mount), calibrates that mount with the project's own pipeline (grasp.pick.trial_calibration, verified), and runs
-one pick per method, each on the same freshly reset world (each outcome is appended to outcomes.jsonl at once, so
+one pick per method, each on the same freshly reset world (the learned cues' picks see path-traced colour frames,
+as they were trained on) (each outcome is appended to outcomes.jsonl at once, so
 an interrupted run keeps what it measured; `summaries_from_outcomes` rebuilds the table, and a resumed run skips the
 (seed, method) picks the log already holds and reports the whole log). The world's truth decides:
 - success: the pick reported the tube placed and the world has it standing (tilt < MAX_STANDING_TILT_RAD) in a
@@ -35,6 +36,7 @@ MAX_STANDING_TILT_RAD = 0.2
 KNOCKED_TILT_RAD = 0.5
 MOVED_M = 0.003
 PAPER_SUCCESS = 0.93
+LEARNED_SPP = 16  # the learned cues see path-traced frames, like their training renders
 STAGES = ("completion", "tops", "planning", "frame_to_trajectory", "execution")
 
 
@@ -191,7 +193,8 @@ def run_trials(host: str, count: int, seed: int, methods: list[str], camera_yaml
                         faults.inject("clear")
                     request = PickRequest(host, host, f"sim:{host}", camera, handeye, method=name,
                                           log_path=out_dir / "trials.jsonl", png_dir=out_dir / "png" / name,
-                                          place=(0, 0), connect_timeout_s=30.0)
+                                          place=(0, 0), connect_timeout_s=30.0,
+                                          photoreal_spp=LEARNED_SPP if name == "learned" else 0)
                     before = world.tubes()
                     session = open_session(request)
                     try:

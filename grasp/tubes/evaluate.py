@@ -84,7 +84,8 @@ def read_true_tubes(path, frame: RgbdFrame, min_visible_fraction: float = 0.5) -
 
 
 def score_scene(depth_m: np.ndarray, frame: RgbdFrame, truth: list[TrueTube], options: TubeTopOptions,
-                match_radius_m: float = 0.01, rack: RackDescription | None = None, use_rgb: bool = False) -> dict:
+                match_radius_m: float = 0.01, rack: RackDescription | None = None, use_rgb: bool = False,
+                cues=None) -> dict:
     """One scene: target and forced-target errors (m, None if refused / nothing found), whether the target is the
     highest tube, visible and found counts, the found tubes' errors (m), (confidence, error) of every top, and
     the refusal message."""
@@ -92,7 +93,7 @@ def score_scene(depth_m: np.ndarray, frame: RgbdFrame, truth: list[TrueTube], op
     result = {"target_error_m": None, "forced_error_m": None, "highest": False, "visible": len(visible),
               "found": 0, "errors_m": [], "calibration": [], "refused": None}
     try:
-        tops = find_tube_tops(depth_m, frame.intrinsics, options, rack, frame.rgb if use_rgb else None)
+        tops = find_tube_tops(depth_m, frame.intrinsics, options, rack, frame.rgb if use_rgb else None, cues)
     except TubeRefusal as refusal:
         result["refused"] = str(refusal)
         return result
@@ -125,15 +126,18 @@ def tube_centre_errors(folder, sources: dict[str, Callable[[RgbdFrame], np.ndarr
                        options: TubeTopOptions = TubeTopOptions(), progress=None, use_rack: bool = True,
                        use_rgb: bool = False, limit: int | None = None) -> dict[str, dict]:
     """Score each depth source on the scenes of a folder (the first `limit`): {source: summary} (see _summary);
-    with use_rack the finder gets each scene's rack description, with use_rgb its colour image."""
+    with use_rack the finder gets each scene's rack description, with use_rgb its colour image. A source gives
+    the depth, or (depth, cues) to have the finder also search the cues' silhouettes."""
     dataset = open_dataset(folder)
     per_source = {name: [] for name in sources}
     for files in dataset.frames[:limit]:
         frame = load_frame(dataset, files)
         truth = read_scene_truth(dataset.folder / (files.prefix + TUBES_SUFFIX), frame)
         for name, source in sources.items():
-            per_source[name].append(score_scene(source(frame), frame, truth.tubes, options,
-                                                rack=truth.rack if use_rack else None, use_rgb=use_rgb))
+            given = source(frame)
+            depth, cues = given if isinstance(given, tuple) else (given, None)
+            per_source[name].append(score_scene(depth, frame, truth.tubes, options,
+                                                rack=truth.rack if use_rack else None, use_rgb=use_rgb, cues=cues))
         if progress:
             progress(files.prefix)
     return {name: _summary(scenes) for name, scenes in per_source.items()}
