@@ -1,8 +1,12 @@
 """Benchmark: the tube finder on held-out photoreal rack scenes (grasp render-scenes, seed 9001).
 
-For each depth source (ground-truth depth; ours with learned, oracle and geometric cues; FDC alone) the finder runs with the scene's rack description: recall of the visible tubes, median and 95th
-percentile of the found tubes' top-centre errors, refused scenes; then the calibration curve (confidence against
-the observed error) and the finder's time per frame against the rack-less search in the same process.
+For each depth source (ground-truth depth; ours with learned, oracle and geometric cues; FDC alone; ours with
+learned and oracle cues again with the finder also searching their silhouettes) the finder runs with the scene's
+rack description: recall of the visible tubes, median and 95th percentile of the found tubes' top-centre errors,
+refused scenes; then the calibration curve (confidence against the observed error) and the finder's time per
+frame against the rack-less search in the same process. Last, the single-view bound of the silhouettes: each true
+top placed from its exact pixel and its hole's axis alone (the axis's tilt across the view is seen, its tilt
+along the view is not): the best the silhouettes of one frame can do without correct depth of the glass.
 With --fit DIR it instead fits the confidence map (grasp.tubes.calibration) on the training renders in DIR and
 writes data/tube_finder/confidence.yaml.
 
@@ -23,11 +27,12 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from bench.machine_load import load_average  # noqa: E402
-from calib.files import atomic_write_text, dump_yaml, utc_now_iso  # noqa: E402
+from calib.files import atomic_write_text, dump_yaml, load_mapping, utc_now_iso  # noqa: E402
 from grasp.depth.dataset import TUBES_SUFFIX, load_frame, open_dataset  # noqa: E402
 from grasp.depth.evaluate import method_depth_sources  # noqa: E402
 from grasp.tubes import calibration  # noqa: E402
 from grasp.tubes.evaluate import format_calibration, format_tube_table, read_scene_truth, tube_centre_errors  # noqa: E402
+from grasp.tubes.rack import RackPose  # noqa: E402
 from grasp.tubes.tops import TubeTopOptions, find_tube_tops  # noqa: E402
 
 COMPLETED = ["ours-learned", "ours-oracle", "ours-geometric", "fdc"]
@@ -80,6 +85,36 @@ def bench_time(folder: Path, count: int) -> None:
           f"{per_frame['rack-less (reference)']:.0f} ms ({per_frame['rack'] / per_frame['rack-less (reference)']:.2f}x)")
 
 
+def single_view_bound(folder: Path, count: int) -> None:
+    """Print the top-centre error (mm) of placing each true top from its exact pixel ray and its hole's axis with
+    no tilt along the view: the point of the ray in the plane through the hole's centre spanned by the rack's
+    normal and the direction across the view."""
+    errors = []
+    dataset = open_dataset(folder)
+    for files in dataset.frames[:count]:
+        path = dataset.folder / (files.prefix + TUBES_SUFFIX)
+        data = load_mapping(path, "tube ground truth")
+        if not data.get("rack"):
+            continue
+        T_cam_rack = np.asarray(data["rack"]["T_cam_rack"], dtype=float)
+        truth = read_scene_truth(path, load_frame(dataset, files))
+        holes = RackPose(T_cam_rack, truth.rack, 0).holes_cam()
+        normal = T_cam_rack[:3, 2]
+        for tube, true in zip(data["tubes"], truth.tubes):
+            if not true.visible:
+                continue
+            top = np.asarray(tube["top_centre_cam_m"], dtype=float)
+            foot = holes[tube["hole"][0] * truth.rack.cols + tube["hole"][1]]
+            across = np.cross(foot, normal)
+            plane_normal = np.cross(normal, across / np.linalg.norm(across))
+            ray = top / np.linalg.norm(top)
+            errors.append(np.linalg.norm(ray * (foot @ plane_normal) / (ray @ plane_normal) - top))
+    errors_mm = 1000 * np.array(errors)
+    print(f"\n== single-view bound ({len(errors)} visible tubes): exact top pixel + hole axis, unseen tilt along the view "
+          f"taken as 0: median {np.median(errors_mm):.1f} mm, p90 {np.percentile(errors_mm, 90):.1f}, p95 "
+          f"{np.percentile(errors_mm, 95):.1f} (goal: median 3, p95 6)")
+
+
 def main() -> int:
     """Fit the confidence map (--fit), or evaluate the finder on the held-out scenes."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -106,6 +141,7 @@ def main() -> int:
     print("\n== calibration: confidence (estimated P(error <= 3 mm)) against the observed error of every top")
     print(format_calibration(results))
     bench_time(args.scenes, min(args.count, 20))
+    single_view_bound(args.scenes, args.count)
     return 0
 
 

@@ -4,7 +4,10 @@ the place motion that follows it: straight down into a slot, open, straight up.
 Each arm segment is a checked spline with time-optimal timing. The approach and the retreat are RRT-Connect
 plans; the descent and the lift are Cartesian lines (IK every 5 mm, spline through them, TCP line deviation
 checked). After the close, the tube moves with the flange: it is checked against everything, except during the
-lift against the rack it slides out of and the table below it (the lift only moves it away from both).
+lift against the rack it slides out of and the table below it, and the tube and the fingers are not held to the
+clearance from the standing tubes they start closer to than that (the vertical lift only moves them along or away;
+it is refused when one is within MIN_LIFT_GAP_M). The lift goes high enough for the tube's bottom to clear every
+standing tube.
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ from grasp.motion.timing import MotionLimits
 # Tool z pointing down, tool y (the closing direction) along -y of the base: the fingers close across the rows.
 R_BASE_TOOL_DOWN = np.diag([1.0, -1.0, -1.0])
 LINE_SAMPLES = 200
+MIN_LIFT_GAP_M = 0.001  # a part this close to a standing tube would rub it on the lift (the line deviates 0.5 mm)
+LIFT_MARGIN_M = 0.005
 
 
 @dataclass(frozen=True)
@@ -83,6 +88,22 @@ def tool_down(yaw_rad: float = 0.0) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_BASE_TOOL_DOWN
 
 
+def _close_to_standing_tubes(checker, q, standing: set) -> dict[tuple[str, str], float]:
+    """{(part, standing tube): distance (m)} of the checked pairs with a standing tube that are closer than the
+    checker's clearance at q: what a vertical lift from q moves along or away from."""
+    distances = checker.pair_distances(q)
+    return {pair: float(d) for pair, d in zip(checker.pair_names, distances)
+            if d < checker.clearance_m and (pair[0] in standing or pair[1] in standing)}
+
+
+def _lift_height(scene: Scene, tube: Tube, options: GraspOptions) -> float:
+    """How far (m) the lift raises the tube: lift_height_m, or more until its bottom clears the top of every
+    standing tube by the clearance (the retreat starts clear of them)."""
+    tops = [t.top_z for t in scene.tubes if t.name != tube.name]
+    needed = (max(tops) - tube.bottom_z + scene.clearance_m + LIFT_MARGIN_M) if tops else 0.0
+    return max(options.lift_height_m, needed)
+
+
 def grasp_pose(tube: Tube, grip_below_top_m: float, yaw_rad: float = 0.0) -> np.ndarray:
     """T_base_tcp for grasping the tube: TCP on its axis `grip_below_top_m` below its top, tool pointing down and
     turned by yaw_rad about the vertical."""
@@ -106,7 +127,7 @@ def plan_grasp(scene: Scene, kinematics: URKinematics, tube_name: str, q_start, 
     q_retreat = q_start if q_retreat is None else np.asarray(q_retreat, dtype=np.float64)
     tube = scene.tube(tube_name)
     T_grasp = grasp_pose(tube, options.grip_below_top_m, options.yaw_rad)
-    T_approach, T_lifted = raised(T_grasp, options.approach_height_m), raised(T_grasp, options.lift_height_m)
+    T_approach = raised(T_grasp, options.approach_height_m)
     free = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits)
     goals = free_goals(kinematics, free.checker, T_approach, q_start)
     if len(goals) == 0:
@@ -135,8 +156,18 @@ def plan_grasp(scene: Scene, kinematics: URKinematics, tube_name: str, q_start, 
     q_grasp = down.q_goal
     held = tube.shape().moved(invert(kinematics.forward(q_grasp) @ invert(kinematics.T_flange_tcp)))
     world = dict(held=held, held_tube=tube.name, gripper_gap_m=2 * tube.radius)
-    lifting = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits,
-                           ignored_pairs=[(tube.name, "rack"), (tube.name, "table")], **world)
+    ignored = [(tube.name, "rack"), (tube.name, "table")]
+    lifting = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits, ignored_pairs=ignored,
+                           **world)
+    close = _close_to_standing_tubes(lifting.checker, q_grasp, {t.name for t in scene.tubes} - {tube.name})
+    if close:
+        nearest = min(close, key=close.get)
+        if close[nearest] < MIN_LIFT_GAP_M:
+            return GraspPlan(False, f"lift: {nearest[0]} is {1000 * close[nearest]:.1f} mm from {nearest[1]}",
+                             segments)
+        lifting = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits,
+                               ignored_pairs=ignored + list(close), **world)
+    T_lifted = raised(T_grasp, _lift_height(scene, tube, options))
     try:
         up = lifting.time_path(line_waypoints(kinematics, T_grasp, T_lifted, q_grasp), q_grasp)
     except LineFailed as exc:
