@@ -95,15 +95,23 @@ def build_system(depth_m, normals, weight, intrinsics: Intrinsics, weights: Solv
     w = weights.tangent * intrinsics.fx * np.asarray(weight, dtype=np.float64)
     w = np.where((normals[..., 2] > 0) & (w != 0), w, 0.0)
     beta = np.einsum("ijk,ijk->ij", normals, rays)  # <n_p, ray_p>
+    # The midpoint normal of a pair and its products with the pair's two rays serve both directions along an axis.
+    midpoint_products = {}
     for dr, dc in _DIRECTIONS:
         own, other = _shifted(shape, dr, dc)
         if midpoint:
-            n = normalised(normals[own] + normals[other])
             wp2 = np.where(normals[other][..., 2] > 0, w[own], 0.0) ** 2
-            b = np.einsum("ijk,ijk->ij", n, rays[own])
+            axis = (abs(dr), abs(dc))
+            if axis in midpoint_products:
+                alpha, b = midpoint_products[axis]  # the way back: own and other swap
+            else:
+                n = normalised(normals[own] + normals[other])
+                b, alpha = np.einsum("ijk,ijk->ij", n, rays[own]), np.einsum("ijk,ijk->ij", n, rays[other])
+                midpoint_products[axis] = b, alpha
         else:
-            n, wp2, b = normals[own], w[own] ** 2, beta[own]
-        alpha = np.einsum("ijk,ijk->ij", n, rays[other])  # <n, ray_q>
+            b = beta[own]
+            alpha = np.einsum("ijk,ijk->ij", normals[own], rays[other])  # <n, ray_q>
+            wp2 = w[own] ** 2
         diag[own] += wp2 * b ** 2
         diag[other] += wp2 * alpha ** 2
         coupling = -wp2 * alpha * b
