@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from calib.transforms import make_transform
 from grasp.kinematics.ur_kinematics import URKinematics
 
 LINE_STEP_M = 0.005
@@ -21,8 +20,10 @@ def interpolate_poses(T_from, T_to, count: int) -> np.ndarray:
     """`count` + 1 poses from T_from to T_to: positions linear, rotations by slerp, both ends included."""
     fractions = np.linspace(0.0, 1.0, count + 1)
     rotations = Slerp([0.0, 1.0], Rotation.from_matrix([T_from[:3, :3], T_to[:3, :3]]))(fractions).as_matrix()
-    positions = T_from[:3, 3] + fractions[:, None] * (T_to[:3, 3] - T_from[:3, 3])
-    return np.array([make_transform(R, p) for R, p in zip(rotations, positions)])
+    poses = np.tile(np.eye(4), (count + 1, 1, 1))
+    poses[:, :3, :3] = rotations
+    poses[:, :3, 3] = T_from[:3, 3] + fractions[:, None] * (T_to[:3, 3] - T_from[:3, 3])
+    return poses
 
 
 def line_waypoints(kinematics: URKinematics, T_from, T_to, q_from, step_m: float = LINE_STEP_M,
