@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -102,3 +104,24 @@ def test_every_tube_of_the_rack_can_be_grasped(cell):
         plan = plan_grasp(scene, kinematics, tube.name, q_start)
         assert plan.ok, (tube.name, plan.reason)
         assert all(isinstance(s, MotionPlan) for name, s in plan.segments if name != "close")
+
+
+def test_the_lift_may_start_closer_to_a_standing_tube_than_the_clearance_but_not_touching(cell):
+    scene, kinematics, q_start = cell
+    target = scene.tube("tube_7")
+
+    def with_neighbour_at(gap_m):
+        """The cell with tube_8 moved to gap_m from tube_7, and tube_0 (across the rack) made 20 cm tall."""
+        moved = {"tube_8": replace(scene.tube("tube_8"), x=target.x + target.radius + scene.tube("tube_8").radius
+                                   + gap_m), "tube_0": replace(scene.tube("tube_0"), top_z=0.2)}
+        return replace(scene, tubes=tuple(moved.get(t.name, t) for t in scene.tubes))
+
+    near = plan_grasp(with_neighbour_at(0.5 * scene.clearance_m), kinematics, "tube_7", q_start)
+    assert near.ok, near.reason
+    lift = dict(near.segments)["lift"]
+    tcp = kinematics.forward(lift.trajectory.samples(125.0)[:, 1:])
+    # The lift still rises straight up, and far enough for the tube's bottom to clear the tallest tube's top.
+    assert np.abs(tcp[:, :2, 3] - [target.x, target.y]).max() < 5e-4
+    assert tcp[-1, 2, 3] - tcp[0, 2, 3] >= 0.2 - target.bottom_z + scene.clearance_m
+    touching = plan_grasp(with_neighbour_at(0.0005), kinematics, "tube_7", q_start)
+    assert not touching.ok and touching.reason.startswith("lift:") and "tube_8" in touching.reason
