@@ -95,7 +95,8 @@ def silhouette_tops(mask: np.ndarray, boundary_probability: np.ndarray, intrinsi
         support = _sample(boundary, project(rims, intrinsics)).mean(axis=2)  # candidates x radii
         best_radius = int(np.argmax(support.max(axis=0)))
         chosen = candidates[_first_plateau_middle(support[:, best_radius])]
-        pixels = project(axis[chosen:chosen + 2], intrinsics)
+        step = min(chosen, len(heights) - 2)  # the parallax over the height step at the top (or just below it)
+        pixels = project(axis[step:step + 2], intrinsics)
         parallax_px_per_m = float(np.linalg.norm(pixels[1] - pixels[0])) / HEIGHT_STEP_M
         sigma = RIM_SIGMA_PX / max(parallax_px_per_m, 1e-6)
         within = erf(CLOSE_M / (sigma * sqrt(2)))
