@@ -14,7 +14,7 @@ from calib.transforms import nested_list
 from sim.cell.render import CellFrame, render_frame
 from sim.cell.wire import pack_arrays
 from sim.tube_scenes import camera_intrinsics
-from sim.ur_emulator.tcp_server import TcpServer, TcpService, read_lines
+from sim.ur_emulator.tcp_server import TcpServer, TcpService, read_lines, send_reply
 
 CAMERA_PORT = 50100
 DEFAULT_SIZE_PX = (640, 480)
@@ -67,5 +67,4 @@ class CameraServer(TcpService):
                 payload = pack_arrays(header, arrays)
             except (ValueError, TypeError, TimeoutError) as exc:
                 payload = (json.dumps({"ok": False, "error": str(exc)}) + "\n").encode()
-            sock.settimeout(5.0)
-            sock.sendall(payload)
+            send_reply(sock, payload)

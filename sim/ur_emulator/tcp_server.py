@@ -10,6 +10,7 @@ import socket
 import threading
 
 POLL_S = 0.05
+SEND_TIMEOUT_S = 10.0
 
 
 class TcpServer:
@@ -154,7 +155,17 @@ def serve_json_lines(server: TcpServer, sock: socket.socket, apply) -> None:
         except Exception as exc:  # noqa: BLE001 - a fault of the server's own: answered, so the client sees it
             reply = {"ok": False,
                      "error": f"internal error of the {server.name} port: {exc.__class__.__name__}: {exc}"}
-        sock.sendall((json.dumps(reply) + "\n").encode())
+        send_reply(sock, (json.dumps(reply) + "\n").encode())
+
+
+def send_reply(sock: socket.socket, data: bytes) -> None:
+    """Send a whole reply within SEND_TIMEOUT_S: the connection's POLL_S timeout is for polling reads, and a reply of
+    megabytes (a frame's ground truth) to a client slowed by a loaded machine needs longer than that."""
+    sock.settimeout(SEND_TIMEOUT_S)
+    try:
+        sock.sendall(data)
+    finally:
+        sock.settimeout(POLL_S)
 
 
 class TcpService:
