@@ -1,5 +1,5 @@
 """The pick's motions: the viewing pose above the source rack, the collision scene built from the detected tubes and
-the racks, and the grasp-and-place plan for a chosen tube (tried with the fingers closing along either rack axis).
+the racks, and the grasp-and-place plan for a chosen tube (tried with the fingers closing along either rack axis, then either diagonal).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ PICK_CLEARANCE_M = 0.003
 VIEW_HEIGHT_M = 0.34  # camera above the source rack's top face
 UNSEEN_TUBES_HEIGHT_M = 0.16  # before the first look, the space above the source rack is kept clear up to this
 RELEASE_GAP_M = 0.003  # the tube is let go this far above the floor of its slot
+GRASP_TURNS_RAD = (0.0, np.pi / 2, np.pi / 4, -np.pi / 4)  # the fingers' closing direction from the rack's x axis
 INFLATION_SIGMAS = 2.0  # detected tubes are widened by this many horizontal 1-sigmas
 ENVELOPE_SHARE = 0.9
 ESCAPE_STEP_M, ESCAPE_MAX_M = 0.05, 0.35
@@ -149,7 +150,8 @@ def release_pose(layout: CellLayout, slot, tube: DetectedTube, options: GraspOpt
 def plan_pick(scene: Scene, kinematics: URKinematics, layout: CellLayout, tube: DetectedTube, q_start, slot,
               options: GraspOptions = GraspOptions(), motion_limits: MotionLimits | None = None):
     """The grasp of `tube` from q_start and its place into `slot` (row, col of the destination rack), trying the
-    fingers closing along each rack axis. Returns (PickPlan or None, reasons tried)."""
+    fingers closing along each rack axis, then along each diagonal of the grid (in a full rack a diagonal often
+    leaves the fingers the room an axis does not). Returns (PickPlan or None, reasons tried)."""
     clock = time.perf_counter()
     T_release = release_pose(layout, slot, tube, options)
     T_above = raised(T_release, options.lift_height_m)
@@ -158,7 +160,7 @@ def plan_pick(scene: Scene, kinematics: URKinematics, layout: CellLayout, tube: 
     if len(above) == 0:
         return None, [f"no collision-free IK solution above slot {slot[0]},{slot[1]}"]
     reasons = []
-    for turn in (0.0, np.pi / 2):
+    for turn in GRASP_TURNS_RAD:
         yaw = layout.source.yaw_rad + turn
         attempt = replace(options, yaw_rad=yaw)
         grasp = plan_grasp(scene, kinematics, tube.name, q_start, above[0], attempt, motion_limits)
