@@ -141,11 +141,9 @@ def plan_grasp(scene: Scene, kinematics: URKinematics, tube_name: str, q_start, 
             continue
         if free.checker.is_free(descent[-1]):
             break
-        descent, reason = None, descent[-1]  # the closest pair is named only for the last goal, if it is the reason
+        distance, a, b = free.checker.closest_pair(descent[-1])
+        descent, reason = None, f"grasp configuration within the clearance: {a} to {b} is {distance * 1000:.1f} mm"
     if descent is None:
-        if not isinstance(reason, str):
-            distance, a, b = free.checker.closest_pair(reason)
-            reason = f"grasp configuration within the clearance: {a} to {b} is {distance * 1000:.1f} mm"
         return GraspPlan(False, reason)
     segments = []
     approach = free.plan(q_start, q_approach)
