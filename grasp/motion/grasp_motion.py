@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import coal
 import numpy as np
 
 from calib.transforms import invert, make_transform
@@ -88,6 +89,24 @@ def tool_down(yaw_rad: float = 0.0) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_BASE_TOOL_DOWN
 
 
+def gripper_blocked(scene: Scene, T_base_tcp) -> tuple[float, str, str] | None:
+    """(distance m, gripper part, scene shape) of the closest pair when the open gripper with its TCP at T_base_tcp
+    comes closer to the scene than its clearance, else None."""
+    T_base_flange = np.asarray(T_base_tcp) @ invert(scene.gripper.T_flange_tcp())
+    request, closest = coal.DistanceRequest(), None
+    placed = [(shape, coal.Transform3s(shape.T_frame_shape[:3, :3], shape.T_frame_shape[:3, 3]))
+              for shape in scene.environment()]
+    for part in scene.gripper.parts():
+        T_part = T_base_flange @ part.shape.T_frame_shape
+        part_geometry, part_pose = part.shape.coal_geometry(), coal.Transform3s(T_part[:3, :3], T_part[:3, 3])
+        for shape, pose in placed:
+            result = coal.DistanceResult()
+            distance = coal.distance(part_geometry, part_pose, shape.coal_geometry(), pose, request, result)
+            if distance < scene.clearance_m and (closest is None or distance < closest[0]):
+                closest = (float(distance), part.shape.name, shape.name)
+    return closest
+
+
 def _close_to_standing_tubes(checker, q, standing: set) -> dict[tuple[str, str], float]:
     """{(part, standing tube): distance (m)} of the checked pairs with a standing tube that are closer than the
     checker's clearance at q: what a vertical lift from q moves along or away from."""
@@ -128,6 +147,10 @@ def plan_grasp(scene: Scene, kinematics: URKinematics, tube_name: str, q_start, 
     tube = scene.tube(tube_name)
     T_grasp = grasp_pose(tube, options.grip_below_top_m, options.yaw_rad)
     T_approach = raised(T_grasp, options.approach_height_m)
+    blocked = gripper_blocked(scene, T_grasp)
+    if blocked is not None:  # the gripper's pose there is the same whatever the arm's joint solution
+        return GraspPlan(False, f"grasp configuration within the clearance: {blocked[1]} to {blocked[2]} is "
+                                f"{blocked[0] * 1000:.1f} mm")
     free = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits)
     goals = free_goals(kinematics, free.checker, T_approach, q_start)
     if len(goals) == 0:
