@@ -10,7 +10,9 @@ centre on the top face):
 3. the top is the height, up to there, whose rim circle (for each tube radius of the rack's range) lies best on
    the occlusion boundaries: the middle of the first plateau of the best support;
 4. the height's 1-sigma is RIM_SIGMA_PX over the parallax (the image motion of the top per metre of height): a tube
-   seen end-on, under the camera, has a well-placed centre and an uncertain height.
+   seen end-on, under the camera, has a well-placed centre and an uncertain height. A silhouette whose end is not
+   seen (it runs to the search's top, out of the image, or on into another tube's) gets UNENDED_SIGMA_M: a tube
+   stands there, its top is not known.
 The score is the rim's boundary support times the occupancy times the probability, from that sigma, that the
 height is within CLOSE_M; the finder's confidence map turns it into a confidence like any other top's.
 """
@@ -36,6 +38,7 @@ MIN_TOP_HEIGHT_M = 0.015
 RIM_SAMPLES = 32
 RIM_SIGMA_PX = 1.0
 BOUNDARY_DILATION_PX = 3
+UNENDED_SIGMA_M = 0.05  # the height of a silhouette with no seen end: at least the run's, maybe far more
 
 
 def _sample(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
@@ -86,8 +89,11 @@ def silhouette_tops(mask: np.ndarray, boundary_probability: np.ndarray, intrinsi
         away = axis / np.linalg.norm(axis, axis=1, keepdims=True)
         away -= (away @ normal)[:, None] * normal
         away /= np.maximum(np.linalg.norm(away, axis=1, keepdims=True), 1e-9)
-        far_side = _sample(mask_f, project(axis + radii[1] * away, intrinsics)) > 0
-        end = _silhouette_end(far_side, heights, gap)
+        far_pixels = project(axis + radii[1] * away, intrinsics)
+        far_side = _sample(mask_f, far_pixels) > 0
+        end, stop = _silhouette_end(far_side, heights, gap)
+        # A silhouette that runs to the search's top or out of the image (or into another's) has no seen end.
+        ended = stop is not None and bool(np.all(_inside(far_pixels[end + 1:stop + 1], mask_f.shape)))
         candidates = np.nonzero((heights >= MIN_TOP_HEIGHT_M) & (heights <= heights[end] + MASK_GAP_M))[0]
         if not len(candidates):
             continue
@@ -98,7 +104,7 @@ def silhouette_tops(mask: np.ndarray, boundary_probability: np.ndarray, intrinsi
         step = min(chosen, len(heights) - 2)  # the parallax over the height step at the top (or just below it)
         pixels = project(axis[step:step + 2], intrinsics)
         parallax_px_per_m = float(np.linalg.norm(pixels[1] - pixels[0])) / HEIGHT_STEP_M
-        sigma = RIM_SIGMA_PX / max(parallax_px_per_m, 1e-6)
+        sigma = RIM_SIGMA_PX / max(parallax_px_per_m, 1e-6) if ended else UNENDED_SIGMA_M
         within = erf(CLOSE_M / (sigma * sqrt(2)))
         score = float(support[:, best_radius].max()) * occupancy * within
         tops.append({"centre_cam_m": axis[chosen], "radius_m": float(radii[best_radius]),
@@ -107,9 +113,10 @@ def silhouette_tops(mask: np.ndarray, boundary_probability: np.ndarray, intrinsi
     return tops
 
 
-def _silhouette_end(on: np.ndarray, heights: np.ndarray, gap: int) -> int:
-    """Index of the last sample of the silhouette's first run (misses of up to `gap` samples bridged), counted
-    from the first sample above the lowest span's start."""
+def _silhouette_end(on: np.ndarray, heights: np.ndarray, gap: int) -> tuple[int, int | None]:
+    """(index of the last sample of the silhouette's first run, misses of up to `gap` samples bridged, counted from
+    the first sample above the lowest span's start; index of the miss that ended it, None when the samples ran out
+    first)."""
     end, misses = 0, 0
     for i in np.nonzero(heights > OCCUPIED_SPAN_M[0])[0]:
         if on[i]:
@@ -117,5 +124,11 @@ def _silhouette_end(on: np.ndarray, heights: np.ndarray, gap: int) -> int:
         else:
             misses += 1
             if misses > gap:
-                break
-    return int(end)
+                return int(end), int(i)
+    return int(end), None
+
+
+def _inside(pixels: np.ndarray, shape) -> np.ndarray:
+    """Whether each (..., 2) pixel coordinate lies in an image of `shape` (rows, cols)."""
+    return ((pixels[..., 0] >= 0) & (pixels[..., 0] <= shape[1] - 1) & (pixels[..., 1] >= 0)
+            & (pixels[..., 1] <= shape[0] - 1))
