@@ -79,12 +79,11 @@ def build_system(depth_m, normals, weight, intrinsics: Intrinsics, weights: Solv
     observed = depth > 0
     diag[observed] += weights.inertia ** 2
     rhs = np.where(observed, weights.inertia ** 2 * depth, 0.0)
-    if prior_m is not None and np.any(np.asarray(prior_weight) > 0):
+    if prior_m is not None and prior_weight > 0:
         prior = np.nan_to_num(np.asarray(prior_m, dtype=np.float64), nan=0.0)
-        prior_w2 = np.broadcast_to(np.asarray(prior_weight, dtype=np.float64), shape) ** 2
-        kept = ~observed & (prior > 0) & (prior_w2 > 0)
-        diag[kept] += prior_w2[kept]
-        rhs[kept] += prior_w2[kept] * prior[kept]
+        kept = ~observed & (prior > 0)
+        diag[kept] += prior_weight ** 2
+        rhs[kept] += prior_weight ** 2 * prior[kept]
     s2 = 2.0 * weights.smoothness ** 2  # each neighbour pair appears once from each side
     diag[:, 1:] += s2
     diag[:, :-1] += s2
