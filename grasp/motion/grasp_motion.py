@@ -94,16 +94,17 @@ def gripper_blocked(scene: Scene, T_base_tcp) -> tuple[float, str, str] | None:
     comes closer to the scene than its clearance, else None."""
     T_base_flange = np.asarray(T_base_tcp) @ invert(scene.gripper.T_flange_tcp())
     request, closest = coal.DistanceRequest(), None
-    placed = [(shape, coal.Transform3s(shape.T_frame_shape[:3, :3], shape.T_frame_shape[:3, 3]))
+    placed = [(shape.name, shape.coal_geometry(), coal.Transform3s(shape.T_frame_shape[:3, :3],
+                                                                   shape.T_frame_shape[:3, 3]))
               for shape in scene.environment()]
     for part in scene.gripper.parts():
         T_part = T_base_flange @ part.shape.T_frame_shape
         part_geometry, part_pose = part.shape.coal_geometry(), coal.Transform3s(T_part[:3, :3], T_part[:3, 3])
-        for shape, pose in placed:
+        for name, geometry, pose in placed:
             result = coal.DistanceResult()
-            distance = coal.distance(part_geometry, part_pose, shape.coal_geometry(), pose, request, result)
+            distance = coal.distance(part_geometry, part_pose, geometry, pose, request, result)
             if distance < scene.clearance_m and (closest is None or distance < closest[0]):
-                closest = (float(distance), part.shape.name, shape.name)
+                closest = (float(distance), part.shape.name, name)
     return closest
 
 

@@ -103,7 +103,8 @@ def perceive(method: Method, rgb, raw_depth, intrinsics: Intrinsics, T_base_ee, 
     tubes = [t for t in seen if t.confidence >= tube_options.min_confidence]
     if not tubes:
         raise PickFailed("not_detected", f"no tube found ({method.name} depth): no trustworthy tube top")
-    return Perception(depth, tubes, completion_s, tops_s, [t for t in seen if t not in tubes])
+    return Perception(depth, tubes, completion_s, tops_s,
+                      [t for t in seen if t.confidence < tube_options.min_confidence])
 
 
 def nearest_first(tubes: list[DetectedTube], point_xy) -> list[DetectedTube]:
