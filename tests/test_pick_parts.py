@@ -15,7 +15,7 @@ from grasp.depth.camera import Intrinsics
 from grasp.pick.execute import arm_runs
 from grasp.pick.layout import parse_slot, read_layout
 from grasp.pick.mapping import calibration_covariance, tops_in_base
-from grasp.pick.planning import pick_scene
+from grasp.pick.planning import UNSEEN_TUBES_HEIGHT_M, pick_scene
 from grasp.pick.record import append_record
 from grasp.pick.trials import classify, pending_picks, run_trials, wilson_interval
 from grasp.tubes.tops import TubeTop
@@ -42,18 +42,21 @@ def test_tops_map_through_the_chain_and_rotation_error_grows_with_distance():
 def test_a_silhouette_top_is_uncertain_along_its_axis_and_stands_taller_in_the_collision_scene(tmp_path):
     T_base_cam = make_transform(np.diag([1.0, -1.0, -1.0]), [0.1, -0.4, 0.5])
     seen = replace(top_at(0.0, 0.0, 0.3), height_sigma_m=0.008)
-    depth, silhouette = tops_in_base([top_at(0.0, 0.0, 0.3), seen], T_base_cam, np.eye(4), INTRINSICS, np.zeros(3),
-                                     np.zeros(3))
+    unended = replace(top_at(0.02, 0.0, 0.3), height_sigma_m=0.05)  # a silhouette whose top end was not seen
+    depth, silhouette, guess = tops_in_base([top_at(0.0, 0.0, 0.3), seen, unended], T_base_cam, np.eye(4),
+                                            INTRINSICS, np.zeros(3), np.zeros(3))
     assert silhouette.sigma_base_m[2] == pytest.approx(0.008, rel=1e-3) and depth.sigma_base_m[2] < 0.001
     assert silhouette.sigma_xy_m == pytest.approx(0.3 / INTRINSICS.fx, rel=1e-3)
-    rack = {"T_base_rack": np.eye(4).tolist(), "size_m": [0.2, 0.1, 0.05], "depth_m": 0.04, "rows": 2, "cols": 5,
-            "pitch_m": 0.024}
+    rack = {"T_base_rack": make_transform(np.eye(3), [0.0, 0.0, 0.1]).tolist(), "size_m": [0.2, 0.1, 0.05],
+            "depth_m": 0.04, "rows": 2, "cols": 5, "pitch_m": 0.024}
     path = tmp_path / "layout.yaml"
     path.write_text(yaml.safe_dump({"racks": {"source": rack, "destination": {**rack, "T_base_rack": make_transform(
-        np.eye(3), [0.5, 0.0, 0.0]).tolist()}}}))
-    tubes = {t.name: t for t in pick_scene(read_layout(path), [depth, silhouette]).tubes}
+        np.eye(3), [0.5, 0.0, 0.1]).tolist()}}}))
+    tubes = {t.name: t for t in pick_scene(read_layout(path), [depth, silhouette, guess]).tubes}
     assert tubes[depth.name].top_z == pytest.approx(depth.top_base_m[2])
     assert tubes[silhouette.name].top_z == pytest.approx(silhouette.top_base_m[2] + 2 * 0.008)
+    # 2 sigmas would reach 0.3 m; the rack's tubes are assumed to stay UNSEEN_TUBES_HEIGHT_M above its top face.
+    assert tubes[guess.name].top_z == pytest.approx(0.1 + UNSEEN_TUBES_HEIGHT_M)
 
 
 def test_layout_file_and_slots(tmp_path):

@@ -10,6 +10,7 @@ import pytest
 
 from calib.transforms import make_transform
 from grasp.kinematics.dh import UR5
+from grasp.pick.planning import SHALLOW_GRIP_M
 from sim.cell.physics import PGI_MAX_FORCE_N, TIMESTEP_S, CellPhysics
 from sim.cell.physics_world import tube_record
 from sim.cell.world import draw_world
@@ -54,11 +55,12 @@ def move_hand(physics, start, end, seconds):
         physics.step(5)
 
 
-def grip(physics, tube, force_n, offset=(0.0, 0.0, 0.0)):
-    """Descend around a tube with the fingers 4 mm wider than it, close with force_n; returns the grip pose."""
+def grip(physics, tube, force_n, offset=(0.0, 0.0, 0.0), grip_depth_m=0.02):
+    """Descend around a tube with the fingers 4 mm wider than it, the TCP grip_depth_m below its top, close with
+    force_n; returns the grip pose."""
     T = tube_pose(physics, tube.id)
     top = T[:3, 3] + T[:3, 2] * tube.length_m
-    grip_pose = flange_over(physics, top, 0.02, offset)
+    grip_pose = flange_over(physics, top, grip_depth_m, offset)
     above = flange_over(physics, top, -0.05, offset)
     physics.set_fingers(2 * tube.outer_radius_m + 0.004, force_n)
     physics.set_hand(above, teleport=True)
@@ -69,12 +71,12 @@ def grip(physics, tube, force_n, offset=(0.0, 0.0, 0.0)):
     return grip_pose
 
 
-@pytest.mark.parametrize("force_percent", [20, 100])
-def test_pads_hold_a_lifted_tube_without_sinking_or_slipping(force_percent):
+@pytest.mark.parametrize("force_percent, grip_depth_m", [(20, 0.02), (100, 0.02), (20, SHALLOW_GRIP_M)])
+def test_pads_hold_a_lifted_tube_without_sinking_or_slipping(force_percent, grip_depth_m):
     world, physics = settled_cell(alone=True)
     tube = world.tubes[0]
     force = PGI_MAX_FORCE_N * force_percent / 100
-    grip_pose = grip(physics, tube, force)
+    grip_pose = grip(physics, tube, force, grip_depth_m=grip_depth_m)
     contacts = physics.finger_contacts()
     assert contacts.held == tube.id
     relative_before = np.linalg.inv(physics.hand_pose()) @ tube_pose(physics, tube.id)
@@ -90,7 +92,7 @@ def test_pads_hold_a_lifted_tube_without_sinking_or_slipping(force_percent):
     physics.step(300)
     relative_after = np.linalg.inv(physics.hand_pose()) @ tube_pose(physics, tube.id)
     slip = np.linalg.norm(relative_after[:3, 3] - relative_before[:3, 3])
-    print(f"\nforce {force:.0f} N: max penetration {1000 * max(penetration):.3f} mm, slip {1000 * slip:.4f} mm")
+    print(f"\nforce {force:.0f} N, grip {1000 * grip_depth_m:.0f} mm below the top: max penetration {1000 * max(penetration):.3f} mm, slip {1000 * slip:.4f} mm")
     assert 0.0 < max(penetration) < 0.0005
     assert slip < 0.0005
     assert physics.finger_contacts().held == tube.id

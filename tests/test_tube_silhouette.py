@@ -21,10 +21,11 @@ SEEDS = (1, 2)
 
 def cell_view(seed: int):
     """(frame, rack pose in the camera, true visible tops (camera frame) by hole, capped by hole) of a seeded
-    cell seen from the viewing pose through its true mount."""
+    cell seen through its true mount from straight above the rack (the re-look's viewing pose: some tubes stand
+    right under the camera)."""
     world = draw_world(seed)
     layout = layout_from_world({"racks": [rack.describe() for rack in world.racks]})
-    T_base_cam = viewing_pose(layout, world.T_ee_cam) @ world.T_ee_cam
+    T_base_cam = viewing_pose(layout, world.T_ee_cam, tilt_rad=0.0) @ world.T_ee_cam
     intrinsics = camera_intrinsics((640, 480))
     rendered = render_frame(world, [(t, world.start_pose(t)) for t in world.tubes], T_base_cam, intrinsics,
                             np.random.default_rng(seed))

@@ -28,7 +28,7 @@ from grasp.pick.errors import PickFailed
 from grasp.pick.layout import CellLayout, layout_from_world, read_layout
 from grasp.pick.perception import completion_method, nearest_first, perceive
 from grasp.pick.planning import (envelope_limits, escape_upwards, furniture_scene, pick_scene, placed_tube, plan_pick,
-                                 plan_to_flange, viewing_pose)
+                                 plan_to_flange, viewing_pose, VIEW_TILTS_RAD)
 from grasp.pick.record import append_record, write_pick_png
 from grasp.robot.errors import RobotError
 from grasp.robot.link import RobotLink
@@ -152,16 +152,16 @@ def _move(session: PickSession, plan, what: str, timings: dict) -> None:
     execute.execute_segments(session.link, session.gripper, [(what, plan)], timings)
 
 
-def _observe(session: PickSession, timings: dict):
-    """Go to the viewing pose and capture at rest: (capture, the true tubes at the capture and the ground truth of
-    the frame for the oracle cues, in simulation; else None)."""
+def _observe(session: PickSession, timings: dict, tilt_rad: float = VIEW_TILTS_RAD[0]):
+    """Go to the viewing pose swung by tilt_rad and capture at rest: (capture, the true tubes at the capture and the
+    ground truth of the frame for the oracle cues, in simulation; else None)."""
     q_now = np.asarray(session.link.state().q_rad)
     clock = time.perf_counter()
     escape = escape_upwards(session.layout, session.kinematics, q_now, session.placed, session.motion_limits)
     if escape is not None and not session.request.dry_run:  # left among the tubes (e.g. by a fault): go up first
         _move(session, escape, "escape", timings)
         q_now = escape.q_goal
-    T_view = viewing_pose(session.layout, session.T_ee_cam)
+    T_view = viewing_pose(session.layout, session.T_ee_cam, tilt_rad)
     if _at_pose(session.kinematics, q_now, T_view):  # already there (an earlier pick's view): nothing to plan
         timings["view_planning"] = time.perf_counter() - clock
         return _capture(session, timings)
@@ -299,7 +299,9 @@ def _retreat_empty(session: PickSession, plan, timings: dict) -> None:
 
 
 def pick_once(session: PickSession) -> dict:
-    """One pick (re-observing once after 'no object'); returns its record, also appended to the log."""
+    """One pick; returns its record, also appended to the log. When the first view leaves no tube that can be
+    grasped, or the gripper reports 'no object', it looks once more from straight above (VIEW_TILTS_RAD) and
+    tries again."""
     started = time.perf_counter()
     record = {"time": utc_now_iso(), "software": SOFTWARE, "inputs": session.inputs, "dry_run": session.request.dry_run,
               "robot": session.request.robot_host, "camera": session.request.camera, "attempts": []}
@@ -307,15 +309,23 @@ def pick_once(session: PickSession) -> dict:
     outcome = {"ok": False, "cause": None, "message": ""}
     capture = perception = plan = true_tubes = None
     try:
-        for attempt in range(2):
+        for attempt, tilt_rad in enumerate(VIEW_TILTS_RAD):
+            last_view = attempt == len(VIEW_TILTS_RAD) - 1
             timings = {}
-            capture, true_tubes, truth = _observe(session, timings)
+            capture, true_tubes, truth = _observe(session, timings, tilt_rad)
             perception = plan = None
             perception = _perceive(session, capture, truth, timings)
             q_start = capture.q_rad
-            plan = _plan(session, perception, q_start, timings)
+            try:
+                plan = _plan(session, perception, q_start, timings)
+            except PickFailed as exc:
+                if exc.cause != "unreachable" or last_view:
+                    raise
+                record.setdefault("views_without_plan", []).append(str(exc))
+                continue
             timings["frame_to_trajectory"] = timings["completion"] + timings["tops"] + timings["planning"]
             entry = {"tube": plan.tube.as_dict(), "slot": list(plan.slot), "yaw_rad": round(plan.yaw_rad, 4),
+                     "grip_below_top_m": plan.grip_below_top_m,
                      "planned_duration_s": round(plan.duration_s, 3), "timings_s": timings,
                      "detected": len(perception.tubes), "true_tube": _true_tube(true_tubes, plan.tube.top_base_m)}
             record["attempts"].append(entry)
@@ -329,7 +339,7 @@ def pick_once(session: PickSession) -> dict:
                     raise
                 entry["outcome"] = {"cause": "no_object", "message": str(exc)}
                 _retreat_empty(session, plan, timings)
-                if attempt == 1:
+                if last_view:
                     raise
                 continue
             session.placed.append(placed_tube(plan))

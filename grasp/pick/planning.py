@@ -8,6 +8,7 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from calib.transforms import invert, make_transform
 from grasp.kinematics.ur_kinematics import URKinematics
@@ -23,9 +24,11 @@ from grasp.pick.mapping import DetectedTube
 
 PICK_CLEARANCE_M = 0.003
 VIEW_HEIGHT_M = 0.34  # camera above the source rack's top face
+VIEW_TILTS_RAD = (np.radians(15.0), 0.0)  # the swing about the rack's long axis of the first view, then of a re-look
 UNSEEN_TUBES_HEIGHT_M = 0.16  # before the first look, the space above the source rack is kept clear up to this
 RELEASE_GAP_M = 0.003  # the tube is let go this far above the floor of its slot
 GRASP_TURNS_RAD = (0.0, np.pi / 2, np.pi / 4, -np.pi / 4)  # the fingers' closing direction from the rack's x axis
+SHALLOW_GRIP_M = 0.010  # TCP below the top when the usual grip is blocked: fingertips 5 mm higher, over shorter neighbours
 INFLATION_SIGMAS = 2.0  # detected tubes are widened by this many horizontal 1-sigmas
 ENVELOPE_SHARE = 0.9
 ESCAPE_STEP_M, ESCAPE_MAX_M = 0.05, 0.35
@@ -74,22 +77,29 @@ def _placed_shapes(layout: CellLayout, placed) -> list:
 
 def pick_scene(layout: CellLayout, tubes: list[DetectedTube], placed=()) -> Scene:
     """Table, racks and every detected tube (standing on its hole's floor, widened by INFLATION_SIGMAS and, when
-    its height is uncertain (found from a silhouette), made taller by as many sigmas of its height)."""
+    its height is uncertain (found from a silhouette), made taller by as many sigmas of its height, but never
+    above the UNSEEN_TUBES_HEIGHT_M bound that the rack's tubes are assumed to stay under)."""
     floor = layout.source.top_z - layout.source.depth_m
+    tallest = layout.source.top_z + UNSEEN_TUBES_HEIGHT_M
     scene = furniture_scene(layout, placed, unseen_tubes=False)
     standing = tuple(Tube(t.name, float(t.top_base_m[0]), float(t.top_base_m[1]),
                           t.radius_m + INFLATION_SIGMAS * t.sigma_xy_m, floor,
-                          float(t.top_base_m[2]) + INFLATION_SIGMAS * (t.top.height_sigma_m or 0.0))
+                          max(float(t.top_base_m[2]), min(tallest, float(t.top_base_m[2])
+                                                          + INFLATION_SIGMAS * (t.top.height_sigma_m or 0.0))))
                      for t in tubes)
     return Scene(scene.robot, scene.clearance_m, scene.gripper, scene.table, scene.rack, standing, scene.obstacles)
 
 
-def viewing_pose(layout: CellLayout, T_ee_cam) -> np.ndarray:
+def viewing_pose(layout: CellLayout, T_ee_cam, tilt_rad: float = VIEW_TILTS_RAD[0]) -> np.ndarray:
     """T_base_ee that puts the calibrated camera VIEW_HEIGHT_M above the source rack's centre, looking down, the
-    rack's long side along the image's wide side."""
+    rack's long side along the image's wide side, then swung by tilt_rad about the rack's long (x) axis through
+    its top centre, still aimed at it. Seen a little from the side every tube's axis shows in the image; straight
+    down, the tubes under the camera show only their rings and their silhouettes give no height."""
     R_base_ee = tool_down(layout.source.yaw_rad + np.pi / 2)
-    target = layout.source.T_base_rack[:3, 3] + [0.0, 0.0, VIEW_HEIGHT_M]
-    return make_transform(R_base_ee, target - R_base_ee @ T_ee_cam[:3, 3])
+    centre = layout.source.T_base_rack[:3, 3]
+    T_above = make_transform(R_base_ee, centre + [0.0, 0.0, VIEW_HEIGHT_M] - R_base_ee @ T_ee_cam[:3, 3])
+    R_swing = Rotation.from_rotvec(tilt_rad * layout.source.T_base_rack[:3, 0]).as_matrix()
+    return make_transform(R_swing, centre - R_swing @ centre) @ T_above
 
 
 def envelope_limits(envelope, robot: str) -> MotionLimits:
@@ -116,10 +126,12 @@ def plan_to_flange(scene: Scene, kinematics: URKinematics, q_start, T_base_ee,
 
 @dataclass
 class PickPlan:
-    """The grasp and place plans of one tube, the yaw they use (rad), the place target, and the planning time."""
+    """The grasp and place plans of one tube, the yaw and grip depth below its top they use (rad, m), the place
+    target, and the planning time."""
 
     tube: DetectedTube
     yaw_rad: float
+    grip_below_top_m: float
     grasp: GraspPlan
     place: GraspPlan
     slot: tuple
@@ -151,39 +163,43 @@ def plan_pick(scene: Scene, kinematics: URKinematics, layout: CellLayout, tube: 
               options: GraspOptions = GraspOptions(), motion_limits: MotionLimits | None = None):
     """The grasp of `tube` from q_start and its place into `slot` (row, col of the destination rack), trying the
     fingers closing along each rack axis, then along each diagonal of the grid (in a full rack a diagonal often
-    leaves the fingers the room an axis does not). Returns (PickPlan or None, reasons tried)."""
+    leaves the fingers the room an axis does not), first at the options' grip depth, then at SHALLOW_GRIP_M
+    (when shallower). Returns (PickPlan or None, reasons tried)."""
     clock = time.perf_counter()
-    T_release = release_pose(layout, slot, tube, options)
-    T_above = raised(T_release, options.lift_height_m)
     free = make_planner(scene, kinematics)
-    above = free_goals(kinematics, free.checker, T_above, q_start)
-    if len(above) == 0:
-        return None, [f"no collision-free IK solution above slot {slot[0]},{slot[1]}"]
     reasons = []
-    for turn in GRASP_TURNS_RAD:
-        yaw = layout.source.yaw_rad + turn
-        attempt = replace(options, yaw_rad=yaw)
-        grasp = plan_grasp(scene, kinematics, tube.name, q_start, above[0], attempt, motion_limits)
-        if not grasp.ok:
-            reasons.append(f"yaw {np.degrees(yaw):.0f} deg: {grasp.reason}")
-            continue
-        q_above = grasp.segments[-1][1].q_goal
-        held = scene.tube(tube.name).shape().moved(invert(kinematics.forward(
-            grasp.segments[1][1].q_goal) @ invert(kinematics.T_flange_tcp)))
-        place = plan_place(scene, kinematics, held, tube.name, q_above, T_release, layout.destination.name, attempt,
-                           motion_limits)
-        if not place.ok:
-            reasons.append(f"yaw {np.degrees(yaw):.0f} deg: place: {place.reason}")
-            continue
-        return PickPlan(tube, yaw, grasp, place, tuple(slot), T_release, time.perf_counter() - clock, reasons), reasons
+    for depth in (options.grip_below_top_m, *[d for d in (SHALLOW_GRIP_M,) if d < options.grip_below_top_m]):
+        at_depth = replace(options, grip_below_top_m=depth)
+        T_release = release_pose(layout, slot, tube, at_depth)
+        above = free_goals(kinematics, free.checker, raised(T_release, options.lift_height_m), q_start)
+        if len(above) == 0:
+            return None, reasons + [f"no collision-free IK solution above slot {slot[0]},{slot[1]}"]
+        for turn in GRASP_TURNS_RAD:
+            yaw = layout.source.yaw_rad + turn
+            attempt = replace(at_depth, yaw_rad=yaw)
+            what = f"grip {depth * 1000:.0f} mm, yaw {np.degrees(yaw):.0f} deg"
+            grasp = plan_grasp(scene, kinematics, tube.name, q_start, above[0], attempt, motion_limits)
+            if not grasp.ok:
+                reasons.append(f"{what}: {grasp.reason}")
+                continue
+            q_above = grasp.segments[-1][1].q_goal
+            held = scene.tube(tube.name).shape().moved(invert(kinematics.forward(
+                grasp.segments[1][1].q_goal) @ invert(kinematics.T_flange_tcp)))
+            place = plan_place(scene, kinematics, held, tube.name, q_above, T_release, layout.destination.name,
+                               attempt, motion_limits)
+            if not place.ok:
+                reasons.append(f"{what}: place: {place.reason}")
+                continue
+            return PickPlan(tube, yaw, depth, grasp, place, tuple(slot), T_release, time.perf_counter() - clock,
+                            reasons), reasons
     return None, reasons
 
 
-def placed_tube(plan: PickPlan, options: GraspOptions = GraspOptions()) -> PlacedTube:
+def placed_tube(plan: PickPlan) -> PlacedTube:
     """The tube a plan leaves in its slot (named placed_ROW_COL): released RELEASE_GAP_M above the floor."""
     T = plan.release_tcp
     return PlacedTube(f"placed_{plan.slot[0]}_{plan.slot[1]}", float(T[0, 3]), float(T[1, 3]), plan.tube.radius_m,
-                      float(T[2, 3]) + options.grip_below_top_m - RELEASE_GAP_M)
+                      float(T[2, 3]) + plan.grip_below_top_m - RELEASE_GAP_M)
 
 
 def escape_upwards(layout: CellLayout, kinematics: URKinematics, q_start, placed=(),
