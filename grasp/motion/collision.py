@@ -8,9 +8,10 @@ A configuration is free when every checked pair is at least `clearance_m` apart 
 is checked by conservative advancement: with per-pair distance d and a bound on how fast the pair can approach
 (each joint's rate times the largest lever arm from its axis to the moving part), the path is safe for the next
 (d - clearance) / rate of its parameter, so it is proven free everywhere, not only at samples. Each checked point
-must keep `advance_slack_m` above the clearance so that the advancement makes progress. Pairs are grouped by the
-link of their moving part (one coal query per group returns the group's nearest pair), which keeps a query at
-about 70 us for the 10-tube cell.
+must keep `advance_slack_m` above the clearance so that the advancement makes progress. Pairs are grouped by their
+moving part (one coal query per group returns the group's nearest pair), each group bounded by that part's own
+lever arms; along a path a group is queried again only when its bound has used up half its slack, so the parts far
+from everything (most of the arm, most of the time) are queried rarely.
 """
 
 from __future__ import annotations
@@ -90,13 +91,12 @@ class CollisionChecker:
         self.pair_names = [(self.geometry.geometryObjects[a].name, self.geometry.geometryObjects[b].name)
                            for a, b in pairs]
         self.geometry_data = self._data_for(range(len(pairs)), margin=True)
-        # One query group per moving link; its lever arms bound every pair in it (a self pair's relative motion
+        # One query group per moving part; its lever arms bound every pair in it (a self pair's relative motion
         # involves only some of the moving part's joints).
         self.groups, group_levers = [], []
-        for link in sorted({robot_parts[m].link for m in moving}):
-            members = [p for p, m in enumerate(moving) if robot_parts[m].link == link]
-            self.groups.append(self._data_for(members))
-            group_levers.append(np.max([levers[moving[p]] for p in members], axis=0))
+        for part in sorted(set(moving)):
+            self.groups.append(self._data_for([p for p, m in enumerate(moving) if m == part]))
+            group_levers.append(levers[part])
         self.group_levers = np.array(group_levers).reshape(-1, 6)
 
     def with_clearance(self, clearance_m: float) -> "CollisionChecker":
@@ -138,12 +138,13 @@ class CollisionChecker:
         pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data, np.asarray(q, dtype=np.float64))
         return np.fromiter((r.min_distance for r in self.geometry_data.distanceResults), float, self.pair_count)
 
-    def group_distances(self, q) -> np.ndarray:
-        """Smallest pair distance (m) of each moving-link group at q: their minimum is the configuration's
-        clearance."""
+    def group_distances(self, q, groups=None) -> np.ndarray:
+        """Smallest pair distance (m) of each moving-link group at q (or of the listed group indices): their
+        minimum is the configuration's clearance."""
         q = np.asarray(q, dtype=np.float64)
+        chosen = self.groups if groups is None else [self.groups[g] for g in groups]
         return np.array([data.distanceResults[pin.computeDistances(self.model, self.data, self.geometry, data, q)]
-                         .min_distance for data in self.groups])
+                         .min_distance for data in chosen])
 
     def closest_pair(self, q) -> tuple[float, str, str]:
         """(smallest pair distance in metres, the two part names) at q."""
@@ -152,23 +153,34 @@ class CollisionChecker:
         return float(distances[index]), *self.pair_names[index]
 
     def check_path(self, path) -> PathCheck:
-        """Conservative advancement along `path` (start, end, position(u), speed_bound(u)); see the module doc."""
+        """Conservative advancement along `path` (start, end, position(u), speed_bound(u)); see the module doc.
+        A group is queried again only once its distance bound (its last distance less the most its pairs can
+        have closed since) has used up half of its slack; the others advance on their bounds, so far-off groups
+        are rarely queried. Every group is queried at the path's end."""
         u, evaluations, smallest, smallest_at = path.start, 0, np.inf, path.start
+        bound = np.full(len(self.groups), -np.inf)  # lower bound of each group's distance at u (m)
+        refresh_below = np.full(len(self.groups), np.inf)  # its bound's slack at which a group is queried again
         while True:
-            distances = self.group_distances(path.position(u))
-            evaluations += 1
-            if distances.min() < smallest:
-                smallest, smallest_at = float(distances.min()), float(u)
-            slack = distances - self.clearance_m
-            if slack.min() < self.advance_slack_m:
-                return PathCheck(False, smallest, smallest_at, float(u), evaluations)
+            stale = np.flatnonzero((bound - self.clearance_m < refresh_below) | (u >= path.end))
+            if stale.size:
+                fresh = self.group_distances(path.position(u), stale)
+                evaluations += 1
+                if fresh.min() < smallest:
+                    smallest, smallest_at = float(fresh.min()), float(u)
+                if fresh.min() - self.clearance_m < self.advance_slack_m:
+                    return PathCheck(False, smallest, smallest_at, float(u), evaluations)
+                bound[stale] = fresh
+                refresh_below[stale] = (fresh - self.clearance_m) / 2
             if u >= path.end:
                 return PathCheck(True, smallest, smallest_at, None, evaluations)
             speed, valid_until = path.speed_bound(u)
             rate = self.group_levers @ speed
             moving = rate > 0
+            slack = bound - self.clearance_m
             step = float(np.min(slack[moving] / rate[moving])) if moving.any() else np.inf
-            u = min(u + step, valid_until, path.end)
+            step = min(step, valid_until - u, path.end - u)
+            bound = bound - rate * step
+            u = u + step
 
     def segment_is_free(self, q_a, q_b) -> bool:
         """True when the straight joint-space segment q_a -> q_b keeps the clearance everywhere."""
