@@ -15,6 +15,7 @@ from grasp.motion.cell import cell_checker
 from grasp.motion.collision import ADVANCE_SLACK_M, LinearPath, _lever_arms
 from grasp.motion.robot_geometry import arm_parts
 from grasp.motion.scene import Scene, default_scene, load_scene
+from grasp.motion.shapes import Shape
 
 
 @pytest.fixture(scope="module")
@@ -192,3 +193,36 @@ def test_sampled_segments_agree_with_dense_checks_and_cache_and_clearance_copies
     Q = rng.uniform(-np.pi, np.pi, (400, 6))
     assert [roomy.is_free(q) for q in Q] == [rebuilt.is_free(q) for q in Q]
     assert sum(roomy.is_free(q) for q in Q) < sum(checker.is_free(q) for q in Q)
+
+
+def _surface_points(shape: Shape, count: int = 720) -> np.ndarray:
+    """Points on the shape's outermost features in its parent frame: box corners, cylinder rims, capsule and sphere
+    surfaces (metres)."""
+    angle = np.linspace(0.0, 2 * np.pi, count, endpoint=False)
+    if shape.kind == "box":
+        local = np.array(list(itertools.product(*[(-d / 2, d / 2) for d in shape.dims])))
+    elif shape.kind == "cylinder":
+        radius, length = shape.dims
+        ring = np.column_stack([radius * np.cos(angle), radius * np.sin(angle), np.zeros(count)])
+        local = np.vstack([ring + [0, 0, -length / 2], ring + [0, 0, length / 2]])
+    else:
+        radius, length = (shape.dims[0], 0.0) if shape.kind == "sphere" else shape.dims
+        directions = np.random.default_rng(0).normal(size=(20000, 3))
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        local = np.vstack([directions * radius + [0, 0, -length / 2], directions * radius + [0, 0, length / 2]])
+    return local @ shape.T_frame_shape[:3, :3].T + shape.T_frame_shape[:3, 3]
+
+
+@pytest.mark.parametrize("kind, dims", [("box", (0.06, 0.09, 0.11)), ("cylinder", (0.008, 0.12)),
+                                        ("capsule", (0.04, 0.3)), ("sphere", (0.05,))])
+def test_box_bounds_hold_the_shape_tightly(kind, dims):
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        R, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R * np.sign(np.linalg.det(R)), rng.normal(size=3)
+        shape = Shape("s", kind, dims, T)
+        low, high = shape.box_bounds
+        points = _surface_points(shape)
+        assert np.all(points >= low - 1e-12) and np.all(points <= high + 1e-12)
+        assert np.allclose(points.min(axis=0), low, atol=2e-4) and np.allclose(points.max(axis=0), high, atol=2e-4)

@@ -91,21 +91,28 @@ def tool_down(yaw_rad: float = 0.0) -> np.ndarray:
 
 def gripper_blocked(scene: Scene, T_base_tcp) -> tuple[float, str, str] | None:
     """(distance m, gripper part, scene shape) of the closest pair when the open gripper with its TCP at T_base_tcp
-    comes closer to the scene than its clearance, else None."""
+    comes closer to the scene than its clearance, else None. Pairs whose axis-aligned bounding boxes are the
+    clearance apart are not queried (they cannot be closer)."""
     T_base_flange = np.asarray(T_base_tcp) @ invert(scene.gripper.T_flange_tcp())
+    parts = [part.shape.moved(T_base_flange) for part in scene.gripper.parts()]
+    shapes = scene.environment()
+    part_low, part_high = map(np.array, zip(*(part.box_bounds for part in parts)))
+    shape_low, shape_high = map(np.array, zip(*(shape.box_bounds for shape in shapes)))
+    separation = np.maximum(np.maximum(shape_low[None] - part_high[:, None], part_low[:, None] - shape_high[None]), 0.0)
     request, closest = coal.DistanceRequest(), None
-    placed = [(shape.name, shape.coal_geometry(), coal.Transform3s(shape.T_frame_shape[:3, :3],
-                                                                   shape.T_frame_shape[:3, 3]))
-              for shape in scene.environment()]
-    for part in scene.gripper.parts():
-        T_part = T_base_flange @ part.shape.T_frame_shape
-        part_geometry, part_pose = part.shape.coal_geometry(), coal.Transform3s(T_part[:3, :3], T_part[:3, 3])
-        for name, geometry, pose in placed:
-            result = coal.DistanceResult()
-            distance = coal.distance(part_geometry, part_pose, geometry, pose, request, result)
-            if distance < scene.clearance_m and (closest is None or distance < closest[0]):
-                closest = (float(distance), part.shape.name, name)
+    for i, j in zip(*np.nonzero(np.linalg.norm(separation, axis=2) < scene.clearance_m)):
+        part, shape = parts[i], shapes[j]
+        result = coal.DistanceResult()
+        distance = coal.distance(part.coal_geometry(), _coal_pose(part), shape.coal_geometry(), _coal_pose(shape),
+                                 request, result)
+        if distance < scene.clearance_m and (closest is None or distance < closest[0]):
+            closest = (float(distance), part.name, shape.name)
     return closest
+
+
+def _coal_pose(shape) -> "coal.Transform3s":
+    """A shape's pose in its parent frame as coal's transform."""
+    return coal.Transform3s(shape.T_frame_shape[:3, :3], shape.T_frame_shape[:3, 3])
 
 
 def _close_to_standing_tubes(checker, q, standing: set) -> dict[tuple[str, str], float]:

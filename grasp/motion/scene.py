@@ -17,6 +17,7 @@ Scene YAML (all keys optional except where noted; metres and radians, UR control
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -43,9 +44,15 @@ class Tube:
     top_z: float
 
     def shape(self) -> Shape:
-        """The tube as a cylinder in the base frame."""
-        return cylinder_at(self.name, (self.x, self.y, (self.bottom_z + self.top_z) / 2), self.radius,
-                           self.top_z - self.bottom_z)
+        """The tube as a cylinder in the base frame (built once per tube: scenes are rebuilt for every planner)."""
+        return _tube_cylinder(self)
+
+
+@lru_cache(maxsize=4096)
+def _tube_cylinder(tube: Tube) -> Shape:
+    """The cylinder of a tube (shared: shapes are never changed in place)."""
+    return cylinder_at(tube.name, (tube.x, tube.y, (tube.bottom_z + tube.top_z) / 2), tube.radius,
+                       tube.top_z - tube.bottom_z)
 
 
 @dataclass(frozen=True)

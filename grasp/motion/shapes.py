@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import coal
 import numpy as np
@@ -44,6 +45,22 @@ class Shape:
         if self.kind == "capsule":
             return float(self.dims[0] + self.dims[1] / 2)
         return float(self.dims[0])
+
+    @cached_property
+    def box_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lowest, highest) corner (metres) of the axis-aligned box in the parent frame that contains the shape
+        (computed once per shape: shapes are never changed in place)."""
+        R, centre = self.T_frame_shape[:3, :3], self.T_frame_shape[:3, 3]
+        if self.kind == "box":
+            half = np.abs(R) @ (np.asarray(self.dims) / 2)
+        elif self.kind in ("cylinder", "capsule"):
+            radius, length = self.dims
+            axis = np.abs(R[:, 2])
+            half = axis * length / 2 + radius * (np.sqrt(np.clip(1.0 - axis ** 2, 0.0, 1.0))
+                                                 if self.kind == "cylinder" else 1.0)
+        else:
+            half = np.full(3, float(self.dims[0]))
+        return centre - half, centre + half
 
     def reach(self) -> float:
         """Largest distance (metres) from the parent frame's origin to any point of the shape (an upper bound)."""
