@@ -19,6 +19,9 @@ from sim.ur_emulator.launch import start_emulator_process
 
 READY_PREFIX = "sim-cell ready"
 DEFAULT_VERSION = "3.15"  # CB3 controller with a UR5, the paper's arm
+# The emulated controller's clock and RTDE threads run SCHED_FIFO at this priority where permitted (a real
+# controller's are real-time), so that a busy host (the camera's path tracer, a second cell) does not starve them.
+EMULATOR_RT_PRIORITY = 20
 
 
 class Cell:
@@ -39,7 +42,8 @@ class Cell:
         """Start the UR emulator, the gripper, the joint reader, the world's physics and both cell ports."""
         socket.create_server((self.host, 0)).close()  # OSError at once for an address this machine lacks
         try:
-            self._add(start_emulator_process(self.host, self.version, die_with_parent=True))
+            self._add(start_emulator_process(self.host, self.version, rt_priority=EMULATOR_RT_PRIORITY,
+                                              die_with_parent=True))
             self.gripper = self._add(PgiEmulator(self.host, TOOL_FORWARDER_PORT).start())
             self.joints = self._add(JointStateReader(self.host).start())
             self.joints.latest(timeout_s=10.0)
