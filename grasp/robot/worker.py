@@ -360,9 +360,12 @@ def serve(connection, host: str, stream_timeout_s: float) -> None:
             connection.send({"ok": True, "result": {}})
             break
         try:
-            connection.send({"ok": True, "result": operations[request["op"]](**request.get("args", {}))})
+            reply = {"ok": True, "result": operations[request["op"]](**request.get("args", {}))}
         except Fault as fault:
-            connection.send({"ok": False, "kind": fault.kind, "message": str(fault),
-                             "detected_after_s": fault.detected_after_s})
+            reply = {"ok": False, "kind": fault.kind, "message": str(fault), "detected_after_s": fault.detected_after_s}
         except RuntimeError as exc:
-            connection.send({"ok": False, "kind": "CommandFailed", "message": str(exc)})
+            reply = {"ok": False, "kind": "CommandFailed", "message": str(exc)}
+        try:
+            connection.send(reply)
+        except (BrokenPipeError, ConnectionResetError):  # the parent is gone: nobody is left to answer
+            break
