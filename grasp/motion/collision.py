@@ -139,7 +139,7 @@ class CollisionChecker:
         return np.fromiter((r.min_distance for r in self.geometry_data.distanceResults), float, self.pair_count)
 
     def group_distances(self, q, groups=None) -> np.ndarray:
-        """Smallest pair distance (m) of each moving-link group at q (or of the listed group indices): their
+        """Smallest pair distance (m) of each moving-part group at q (or of the listed group indices): their
         minimum is the configuration's clearance."""
         q = np.asarray(q, dtype=np.float64)
         chosen = self.groups if groups is None else [self.groups[g] for g in groups]

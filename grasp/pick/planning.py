@@ -168,7 +168,8 @@ def plan_pick(scene: Scene, kinematics: URKinematics, layout: CellLayout, tube: 
     clock = time.perf_counter()
     free = make_planner(scene, kinematics)
     reasons = []
-    for depth in (options.grip_below_top_m, *[d for d in (SHALLOW_GRIP_M,) if d < options.grip_below_top_m]):
+    shallower = (SHALLOW_GRIP_M,) if SHALLOW_GRIP_M < options.grip_below_top_m else ()
+    for depth in (options.grip_below_top_m, *shallower):
         at_depth = replace(options, grip_below_top_m=depth)
         T_release = release_pose(layout, slot, tube, at_depth)
         above = free_goals(kinematics, free.checker, raised(T_release, options.lift_height_m), q_start)
