@@ -107,6 +107,7 @@ def test_a_tube_that_cannot_be_placed_is_unreachable(cell, verified, tmp_path):
     proc, records = pick(*verified, tmp_path, "--method", "fdc", "--layout", layout)
     assert_one_failure_line(proc, "no detected tube can be grasped and placed", "above slot 0,0")
     assert records[-1]["cause"] == "unreachable"
+    assert len(records[-1]["views_without_plan"]) == 1  # it looked once more, from straight above, before giving up
     assert tubes_in_source(cell) == before
 
 

@@ -16,8 +16,10 @@ from grasp.pick.execute import arm_runs
 from grasp.pick.layout import parse_slot, read_layout
 from grasp.pick.mapping import calibration_covariance, tops_in_base
 from grasp.pick.planning import UNSEEN_TUBES_HEIGHT_M, pick_scene
+from grasp.pick.perception import Perception
 from grasp.pick.record import append_record
 from grasp.pick.trials import classify, pending_picks, run_trials, wilson_interval
+from grasp.pick.view_merge import merge_views
 from grasp.tubes.tops import TubeTop
 
 INTRINSICS = Intrinsics(615.0, 615.0, 320.0, 240.0, 640, 480)
@@ -160,3 +162,24 @@ def test_streams_start_where_the_arm_is():
     assert np.all(np.diff(joined_times) > 0) and np.abs(np.diff(speeds, axis=0) / 0.008).max() < 1.4
     with pytest.raises(PickFailed, match="from where the plan starts"):
         joined_from(q[0] - 0.05, times, q)
+
+
+def test_a_relook_keeps_its_own_targets_and_takes_the_better_measured_obstacles():
+    T_base_cam = make_transform(np.diag([1.0, -1.0, -1.0]), [0.1, -0.4, 0.5])
+
+    def seen(tops):
+        detected = tops_in_base(tops, T_base_cam, np.eye(4), INTRINSICS, np.zeros(3), np.zeros(3))
+        return [replace(t, index=i) for i, t in enumerate(detected)]
+
+    # Earlier view: A measured (height sigma 2 mm), B trusted, C seen only here.
+    earlier = seen([replace(top_at(0.0, 0.0, 0.30), height_sigma_m=0.002), top_at(0.04, 0.0, 0.32),
+                    top_at(0.08, 0.0, 0.31)])
+    # Later view: B again (a target), A as an unended silhouette (sigma 5 cm, its top 3 cm off).
+    later = seen([top_at(0.0402, 0.0, 0.32), replace(top_at(0.0003, 0.0, 0.27), height_sigma_m=0.05)])
+    merged = merge_views(Perception(None, earlier, 0.0, 0.0), Perception(None, later[:1], 0.0, 0.0, later[1:]))
+    assert merged.tubes == later[:1]  # the targets are the later view's own
+    by_x = sorted(merged.uncertain, key=lambda t: t.top_base_m[0])
+    assert len(by_x) == 2  # A (once) and C; B is not repeated
+    assert np.allclose(by_x[0].top_base_m, earlier[0].top_base_m) and by_x[0].index == later[1].index
+    assert np.allclose(by_x[1].top_base_m, earlier[2].top_base_m)
+    assert len({t.name for t in merged.obstacles}) == 3

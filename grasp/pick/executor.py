@@ -30,6 +30,7 @@ from grasp.pick.perception import completion_method, nearest_first, perceive
 from grasp.pick.planning import (envelope_limits, escape_upwards, furniture_scene, pick_scene, placed_tube, plan_pick,
                                  plan_to_flange, viewing_pose, VIEW_TILTS_RAD)
 from grasp.pick.record import append_record, write_pick_png
+from grasp.pick.view_merge import merge_views
 from grasp.robot.errors import RobotError
 from grasp.robot.link import RobotLink
 
@@ -301,13 +302,13 @@ def _retreat_empty(session: PickSession, plan, timings: dict) -> None:
 def pick_once(session: PickSession) -> dict:
     """One pick; returns its record, also appended to the log. When the first view leaves no tube that can be
     grasped, or the gripper reports 'no object', it looks once more from straight above (VIEW_TILTS_RAD) and
-    tries again."""
+    tries again; after a view without a plan (nothing moved) the re-look's scene holds what both views saw."""
     started = time.perf_counter()
     record = {"time": utc_now_iso(), "software": SOFTWARE, "inputs": session.inputs, "dry_run": session.request.dry_run,
               "robot": session.request.robot_host, "camera": session.request.camera, "attempts": []}
     timings: dict = {}
     outcome = {"ok": False, "cause": None, "message": ""}
-    capture = perception = plan = true_tubes = None
+    capture = perception = plan = true_tubes = unplanned = None
     try:
         for attempt, tilt_rad in enumerate(VIEW_TILTS_RAD):
             last_view = attempt == len(VIEW_TILTS_RAD) - 1
@@ -315,6 +316,8 @@ def pick_once(session: PickSession) -> dict:
             capture, true_tubes, truth = _observe(session, timings, tilt_rad)
             perception = plan = None
             perception = _perceive(session, capture, truth, timings)
+            if unplanned is not None:  # nothing has moved since the view that left no plan: use both
+                perception = merge_views(unplanned, perception)
             q_start = capture.q_rad
             try:
                 plan = _plan(session, perception, q_start, timings)
@@ -322,6 +325,7 @@ def pick_once(session: PickSession) -> dict:
                 if exc.cause != "unreachable" or last_view:
                     raise
                 record.setdefault("views_without_plan", []).append(str(exc))
+                unplanned = perception
                 continue
             timings["frame_to_trajectory"] = timings["completion"] + timings["tops"] + timings["planning"]
             entry = {"tube": plan.tube.as_dict(), "slot": list(plan.slot), "yaw_rad": round(plan.yaw_rad, 4),
