@@ -154,24 +154,28 @@ def _move(session: PickSession, plan, what: str, timings: dict) -> None:
 
 
 def _observe(session: PickSession, timings: dict, tilt_rad: float = VIEW_TILTS_RAD[0]):
-    """Go to the viewing pose swung by tilt_rad and capture at rest: (capture, the true tubes at the capture and the
-    ground truth of the frame for the oracle cues, in simulation; else None)."""
+    """Go to the viewing pose swung by tilt_rad (when that one cannot be reached, by the next of VIEW_TILTS_RAD
+    that can) and capture at rest: (capture, the true tubes at the capture and the ground truth of the frame for
+    the oracle cues, in simulation; else None)."""
     q_now = np.asarray(session.link.state().q_rad)
     clock = time.perf_counter()
     escape = escape_upwards(session.layout, session.kinematics, q_now, session.placed, session.motion_limits)
     if escape is not None and not session.request.dry_run:  # left among the tubes (e.g. by a fault): go up first
         _move(session, escape, "escape", timings)
         q_now = escape.q_goal
-    T_view = viewing_pose(session.layout, session.T_ee_cam, tilt_rad)
-    if _at_pose(session.kinematics, q_now, T_view):  # already there (an earlier pick's view): nothing to plan
-        timings["view_planning"] = time.perf_counter() - clock
-        return _capture(session, timings)
-    view = plan_to_flange(furniture_scene(session.layout, session.placed), session.kinematics, q_now, T_view,
-                          session.motion_limits)
+    scene = furniture_scene(session.layout, session.placed)
+    for tilt in [tilt_rad, *[t for t in VIEW_TILTS_RAD if t != tilt_rad]]:
+        T_view = viewing_pose(session.layout, session.T_ee_cam, tilt)
+        if _at_pose(session.kinematics, q_now, T_view):  # already there (an earlier pick's view): nothing to plan
+            timings["view_planning"] = time.perf_counter() - clock
+            return _capture(session, timings)
+        view = plan_to_flange(scene, session.kinematics, q_now, T_view, session.motion_limits)
+        if view.ok:
+            break
     timings["view_planning"] = time.perf_counter() - clock
     if not session.request.dry_run:
         if not view.ok:
-            raise PickFailed("unreachable", f"the viewing pose above the source rack is not reachable: {view.reason}")
+            raise PickFailed("unreachable", f"no viewing pose above the source rack is reachable: {view.reason}")
         _move(session, view, "view", timings)
     return _capture(session, timings)
 
