@@ -99,6 +99,9 @@ def bench_frames(seeds, method_name) -> None:
         print(f"{method_name} frame -> trajectory, {name}: median {stages['total']:.0f} ms (completion "
               f"{stages['completion']:.0f}, tops {stages['tops']:.0f}, planning {stages['planning']:.0f}); "
               f"{planned}/{len(runs)} frames planned")
+    if not any(r["ok"] for r in ours):
+        print(f"frame -> trajectory goal <= 300 ms median: not measured ({method_name}: no frame was planned)")
+        return
     total = np.median([r["total"] for r in ours]) * 1e3
     ratio = total / (np.median([r["total"] for r in reference]) * 1e3)
     print(f"frame -> trajectory goal <= 300 ms median: {'met' if total <= 300 else 'MISSED'} ({total:.0f} ms, "
