@@ -33,6 +33,9 @@ from grasp.pick.trial_calibration import calibrate_for_mount
 FAILURE_CLASSES = ("not_detected", "detection_off", "collision", "knocked_over", "slipped", "fault", "unreachable",
                    "other")
 MAX_STANDING_TILT_RAD = 0.2
+# The trials' emulated controller runs its clock and RTDE threads SCHED_FIFO at this priority where permitted (a
+# real controller's are real-time): a second lane or the path tracer on the same cores otherwise starve it.
+EMULATOR_RT_PRIORITY = 20
 KNOCKED_TILT_RAD = 0.5
 MOVED_M = 0.003
 PAPER_SUCCESS = 0.93
@@ -181,7 +184,8 @@ def run_trials(host: str, count: int, seed: int, methods: list[str], camera_yaml
     plan = pending_picks(count, seed, methods, done_picks(outcomes_log) if resume else set())
     results = {name: MethodResult(name) for name in methods}
     if plan:
-        with start_cell_process(host, seed=seed) as cell, WorldClient(cell.host, timeout_s=30.0) as world:
+        with start_cell_process(host, seed=seed, rt_priority=EMULATOR_RT_PRIORITY) as cell, \
+                WorldClient(cell.host, timeout_s=30.0) as world:
             for trial, trial_seed, names in plan:
                 world.reset(trial_seed)
                 mount = np.asarray(world.world()["T_ee_cam_true"])

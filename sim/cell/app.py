@@ -19,18 +19,15 @@ from sim.ur_emulator.launch import start_emulator_process
 
 READY_PREFIX = "sim-cell ready"
 DEFAULT_VERSION = "3.15"  # CB3 controller with a UR5, the paper's arm
-# The emulated controller's clock and RTDE threads run SCHED_FIFO at this priority where permitted (a real
-# controller's are real-time), so that a busy host (the camera's path tracer, a second cell) does not starve them.
-EMULATOR_RT_PRIORITY = 20
 
 
 class Cell:
     """Every part of the cell; `start()` brings them up in order and `stop()` takes down what was started."""
 
-    def __init__(self, host: str, seed: int = 0, version: str = DEFAULT_VERSION):
+    def __init__(self, host: str, seed: int = 0, version: str = DEFAULT_VERSION, rt_priority: int = 0):
         if version not in PROFILES:
             raise ValueError(f"unknown controller version {version!r}; known: {', '.join(PROFILES)}")
-        self.host, self.seed, self.version = host, seed, version
+        self.host, self.seed, self.version, self.rt_priority = host, seed, version, rt_priority
         self.arm = PROFILES[version].arm
         self.parts: list = []
 
@@ -42,7 +39,7 @@ class Cell:
         """Start the UR emulator, the gripper, the joint reader, the world's physics and both cell ports."""
         socket.create_server((self.host, 0)).close()  # OSError at once for an address this machine lacks
         try:
-            self._add(start_emulator_process(self.host, self.version, rt_priority=EMULATOR_RT_PRIORITY,
+            self._add(start_emulator_process(self.host, self.version, rt_priority=self.rt_priority,
                                               die_with_parent=True))
             self.gripper = self._add(PgiEmulator(self.host, TOOL_FORWARDER_PORT).start())
             self.joints = self._add(JointStateReader(self.host).start())
@@ -67,6 +64,6 @@ class Cell:
                 f"gripper_control={self.gripper.control_port} camera={CAMERA_PORT} world={WORLD_PORT}")
 
 
-def run(host: str, seed: int = 0, version: str = DEFAULT_VERSION, out=sys.stdout) -> int:
+def run(host: str, seed: int = 0, version: str = DEFAULT_VERSION, out=sys.stdout, rt_priority: int = 0) -> int:
     """Run the cell in the foreground until SIGTERM or SIGINT; prints one ready line. Returns 0."""
-    return serve_until_signalled(Cell(host, seed, version).start(), out)
+    return serve_until_signalled(Cell(host, seed, version, rt_priority).start(), out)
