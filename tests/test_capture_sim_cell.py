@@ -92,7 +92,9 @@ def test_an_interrupted_capture_leaves_a_usable_partial_set_and_its_recording(ce
     code = "import sys, cli; sys.exit(cli.main())"
     argv = [sys.executable, "-c", code, "capture", "--robot", HOST, "--camera", f"sim:{HOST}", "--out",
             str(tmp_path / "partial"), "--stations", "8", "--record", str(tmp_path / "frames.db3")]
-    process = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # A run started in the background of a non-interactive shell inherits SIGINT ignored; Ctrl-C is the default.
+    process = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 300
     lines = []
     while time.monotonic() < deadline:
