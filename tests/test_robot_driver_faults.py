@@ -52,13 +52,22 @@ def _sine_trajectory(q0, seconds: float):
     return times, np.asarray(q0) + np.outer(offset, [1, 0, 0, 0, 0, 0])
 
 
+SETTLE_WITHIN_S = 2.0  # servoJ's first-order lag (0.1 s) toward the last target, or ur_rtde's stop on reconnect
+
+
 def _assert_stopped_sending(emulator):
+    """No servo command arrives any more, and the arm comes to rest within SETTLE_WITHIN_S (at once after a
+    safety stop; after a dropped link it may still close in on the last target it was sent)."""
     with emulator.faults() as faults:
         first = faults.status()["stats"]["servo_commands"]
         time.sleep(0.2)
-        second = faults.status()
-    assert second["stats"]["servo_commands"] == first
-    assert max(abs(v) for v in second["qd"]) < 1e-6
+        assert faults.status()["stats"]["servo_commands"] == first
+        deadline = time.monotonic() + SETTLE_WITHIN_S
+        while max(abs(v) for v in faults.status()["qd"]) >= 1e-6 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        status = faults.status()
+    assert status["stats"]["servo_commands"] == first
+    assert max(abs(v) for v in status["qd"]) < 1e-6, status["qd"]
 
 
 def _stream_until_fault(emulator, fault: str, expected, **parameters):
