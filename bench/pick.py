@@ -4,7 +4,8 @@
    seeded world (offline, no processes), then depth completion, the tube-top finder (over the source rack placed
    by its layout pose), the base mapping and the full grasp-and-place plan of the chosen tube, as `grasp pick`
    does them. Median over the seeds, per method; goal <= 300 ms. Reference: the same with the planner proving
-   every RRT and shortcut edge (the planner before issue 12's speed-up).
+   every RRT and shortcut edge (the planner before issue 12's speed-up). Each frame is run once by both, untimed,
+   before the timed runs (the first run fills caches: the tube shapes, the cue model's session).
 2. Pick cycle (with --cell): whole picks in the simulated cell (ur_rtde, PGI over Modbus RTU, camera port),
    executed by `grasp pick`'s servoJ streams and by the naive executor that stops at every waypoint (moveJ to each,
    URScript's default speed and acceleration); the execution time of both, same worlds, same plans' waypoints.
@@ -89,6 +90,8 @@ def bench_frames(seeds, method_name) -> None:
     ours, reference = [], []
     for seed in seeds:
         scene = view_frame(seed)
+        for options in (GraspOptions(), PROVEN):  # untimed: the first run of a frame fills the caches of both
+            frame_to_trajectory(method, *scene, options)
         ours.append(frame_to_trajectory(method, *scene, GraspOptions()))
         reference.append(frame_to_trajectory(method, *scene, PROVEN))
     for name, runs in (("ours", ours), ("reference (proven edges)", reference)):

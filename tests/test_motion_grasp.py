@@ -11,8 +11,10 @@ from calib.transforms import invert, make_transform
 from grasp.kinematics import URKinematics
 from grasp.kinematics.cartesian_line import line_deviation_m
 from grasp.motion.cell import cell_checker
+from grasp.motion.collision import ADVANCE_SLACK_M
 from grasp.motion.grasp_motion import GraspOptions, grasp_pose, plan_grasp, raised
-from grasp.motion.planner import MotionPlan
+from grasp.motion.planner import MotionPlan, smooth_path
+from grasp.motion.spline import CHORD_LENGTH, JointSpline
 from grasp.motion.pose_planning import free_goals, make_planner
 from grasp.motion.scene import default_scene
 
@@ -118,6 +120,11 @@ def test_the_lift_may_start_closer_to_a_standing_tube_than_the_clearance_but_not
 
     near = plan_grasp(with_neighbour_at(0.5 * scene.clearance_m), kinematics, "tube_7", q_start)
     assert near.ok, near.reason
+    # Just outside the clearance but inside the proof's slack: also a pair the lift moves along (it used to be
+    # refused after ten spline refinements).
+    just_outside = plan_grasp(with_neighbour_at(scene.clearance_m + 0.5 * ADVANCE_SLACK_M), kinematics, "tube_7",
+                              q_start)
+    assert just_outside.ok, just_outside.reason
     lift = dict(near.segments)["lift"]
     tcp = kinematics.forward(lift.trajectory.samples(125.0)[:, 1:])
     # The lift still rises straight up, and far enough for the tube's bottom to clear the tallest tube's top.
@@ -125,3 +132,19 @@ def test_the_lift_may_start_closer_to_a_standing_tube_than_the_clearance_but_not
     assert tcp[-1, 2, 3] - tcp[0, 2, 3] >= 0.2 - target.bottom_z + scene.clearance_m
     touching = plan_grasp(with_neighbour_at(0.0005), kinematics, "tube_7", q_start)
     assert not touching.ok and touching.reason.startswith("lift:") and "tube_8" in touching.reason
+
+
+def test_a_line_with_a_waypoint_inside_the_proofs_slack_is_refused_at_once(cell, grasp):
+    """A polyline whose waypoint is nearer than the clearance plus the advancement's slack cannot be proven (the
+    spline passes through it): smooth_path says so before any refinement, and the proof agrees."""
+    scene, kinematics, _ = cell
+    descent = dict(grasp.segments)["descent"]
+    checker = make_planner(scene, kinematics).checker
+    nearest = min(checker.group_distances(q).min() for q in descent.waypoints)
+    tight = checker.with_clearance(nearest - 0.5 * ADVANCE_SLACK_M)
+    result = smooth_path(descent.waypoints, tight, make_planner(scene, kinematics).joint_limits, CHORD_LENGTH, 10)
+    assert isinstance(result, str) and result.startswith("waypoint "), result
+    assert not tight.check_path(JointSpline(descent.waypoints, CHORD_LENGTH)).free
+    loose = checker.with_clearance(nearest - 2 * ADVANCE_SLACK_M)
+    assert not isinstance(smooth_path(descent.waypoints, loose, make_planner(scene, kinematics).joint_limits,
+                                      CHORD_LENGTH, 10), str)

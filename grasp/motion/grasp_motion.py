@@ -20,6 +20,7 @@ import numpy as np
 from calib.transforms import invert, make_transform
 from grasp.kinematics.ur_kinematics import URKinematics
 from grasp.kinematics.cartesian_line import LineFailed, line_deviation_m, line_waypoints
+from grasp.motion.collision import ADVANCE_SLACK_M
 from grasp.motion.planner import MotionPlan, PlanOptions
 from grasp.motion.pose_planning import free_goals, make_planner
 from grasp.motion.scene import Scene, Tube
@@ -89,10 +90,11 @@ def tool_down(yaw_rad: float = 0.0) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_BASE_TOOL_DOWN
 
 
-def gripper_blocked(scene: Scene, T_base_tcp) -> tuple[float, str, str] | None:
+def gripper_blocked(scene: Scene, T_base_tcp, margin_m: float | None = None) -> tuple[float, str, str] | None:
     """(distance m, gripper part, scene shape) of the closest pair when the open gripper with its TCP at T_base_tcp
-    comes closer to the scene than its clearance, else None. Pairs whose axis-aligned bounding boxes are the
-    clearance apart are not queried (they cannot be closer)."""
+    comes closer to the scene than margin_m (default: the scene's clearance), else None. Pairs whose axis-aligned
+    bounding boxes are that far apart are not queried (they cannot be closer)."""
+    margin_m = scene.clearance_m if margin_m is None else margin_m
     T_base_flange = np.asarray(T_base_tcp) @ invert(scene.gripper.T_flange_tcp())
     parts = [part.shape.moved(T_base_flange) for part in scene.gripper.parts()]
     shapes = scene.environment()
@@ -100,12 +102,12 @@ def gripper_blocked(scene: Scene, T_base_tcp) -> tuple[float, str, str] | None:
     shape_low, shape_high = map(np.array, zip(*(shape.box_bounds for shape in shapes)))
     separation = np.maximum(np.maximum(shape_low[None] - part_high[:, None], part_low[:, None] - shape_high[None]), 0.0)
     request, closest = coal.DistanceRequest(), None
-    for i, j in zip(*np.nonzero(np.linalg.norm(separation, axis=2) < scene.clearance_m)):
+    for i, j in zip(*np.nonzero(np.linalg.norm(separation, axis=2) < margin_m)):
         part, shape = parts[i], shapes[j]
         result = coal.DistanceResult()
         distance = coal.distance(part.coal_geometry(), _coal_pose(part), shape.coal_geometry(), _coal_pose(shape),
                                  request, result)
-        if distance < scene.clearance_m and (closest is None or distance < closest[0]):
+        if distance < margin_m and (closest is None or distance < closest[0]):
             closest = (float(distance), part.name, shape.name)
     return closest
 
@@ -117,10 +119,11 @@ def _coal_pose(shape) -> "coal.Transform3s":
 
 def _close_to_standing_tubes(checker, q, standing: set) -> dict[tuple[str, str], float]:
     """{(part, standing tube): distance (m)} of the checked pairs with a standing tube that are closer than the
-    checker's clearance at q: what a vertical lift from q moves along or away from."""
+    checker's clearance and its advancement slack at q (nearer than that, a path's proof cannot pass them): what a
+    vertical lift from q moves along or away from."""
     distances = checker.pair_distances(q)
     return {pair: float(d) for pair, d in zip(checker.pair_names, distances)
-            if d < checker.clearance_m and (pair[0] in standing or pair[1] in standing)}
+            if d < checker.clearance_m + checker.advance_slack_m and (pair[0] in standing or pair[1] in standing)}
 
 
 def _lift_height(scene: Scene, tube: Tube, options: GraspOptions) -> float:
@@ -155,8 +158,10 @@ def plan_grasp(scene: Scene, kinematics: URKinematics, tube_name: str, q_start, 
     tube = scene.tube(tube_name)
     T_grasp = grasp_pose(tube, options.grip_below_top_m, options.yaw_rad)
     T_approach = raised(T_grasp, options.approach_height_m)
-    blocked = gripper_blocked(scene, T_grasp)
-    if blocked is not None:  # the gripper's pose there is the same whatever the arm's joint solution
+    # The gripper's pose there is the same whatever the arm's joint solution; the descent's proof needs the
+    # advancement's slack beyond the clearance.
+    blocked = gripper_blocked(scene, T_grasp, scene.clearance_m + ADVANCE_SLACK_M)
+    if blocked is not None:
         return GraspPlan(False, f"grasp configuration within the clearance: {blocked[1]} to {blocked[2]} is "
                                 f"{blocked[0] * 1000:.1f} mm")
     free = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits)
@@ -176,15 +181,7 @@ def plan_grasp(scene: Scene, kinematics: URKinematics, tube_name: str, q_start, 
         descent, reason = None, f"grasp configuration within the clearance: {a} to {b} is {distance * 1000:.1f} mm"
     if descent is None:
         return GraspPlan(False, reason)
-    segments = []
-    approach = free.plan(q_start, q_approach)
-    if not _add(segments, "approach", approach):
-        return GraspPlan(False, f"approach: {approach.reason}", segments)
-    down = free.time_path(descent, q_approach)
-    if not _add(segments, "descent", down) or not _straight(kinematics, down, T_approach, T_grasp, options):
-        return GraspPlan(False, f"descent: {down.reason or 'TCP leaves the vertical line'}", segments)
-    segments.append(("close", options.close_dwell_s))
-    q_grasp = down.q_goal
+    q_grasp = descent[-1]
     held = tube.shape().moved(invert(kinematics.forward(q_grasp) @ invert(kinematics.T_flange_tcp)))
     world = dict(held=held, held_tube=tube.name, gripper_gap_m=2 * tube.radius)
     ignored = [(tube.name, "rack"), (tube.name, "table")]
@@ -194,22 +191,30 @@ def plan_grasp(scene: Scene, kinematics: URKinematics, tube_name: str, q_start, 
     if close:
         nearest = min(close, key=close.get)
         if close[nearest] < MIN_LIFT_GAP_M:
-            return GraspPlan(False, f"lift: {nearest[0]} is {1000 * close[nearest]:.1f} mm from {nearest[1]}",
-                             segments)
+            return GraspPlan(False, f"lift: {nearest[0]} is {1000 * close[nearest]:.1f} mm from {nearest[1]}")
         lifting = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits,
                                ignored_pairs=ignored + list(close), **world)
     T_lifted = raised(T_grasp, _lift_height(scene, tube, options))
     try:
-        up = lifting.time_path(line_waypoints(kinematics, T_grasp, T_lifted, q_grasp), q_grasp)
+        lift = line_waypoints(kinematics, T_grasp, T_lifted, q_grasp)
     except LineFailed as exc:
-        return GraspPlan(False, f"lift: {exc}", segments)
-    if not _add(segments, "lift", up) or not _straight(kinematics, up, T_grasp, T_lifted, options):
-        return GraspPlan(False, f"lift: {up.reason or 'TCP leaves the vertical line'}", segments)
-    carrying = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits, **world)
-    retreat = carrying.plan(up.q_goal, q_retreat)
-    if not _add(segments, "retreat", retreat):
-        return GraspPlan(False, f"retreat: {retreat.reason}", segments)
-    return GraspPlan(True, "", segments)
+        return GraspPlan(False, f"lift: {exc}")
+    # The straight segments first: each is cheaper to refuse than the joint-space plans around them.
+    down = free.time_path(descent, q_approach)
+    if not down.ok or not _straight(kinematics, down, T_approach, T_grasp, options):
+        return GraspPlan(False, f"descent: {down.reason or 'TCP leaves the vertical line'}")
+    up = lifting.time_path(lift, q_grasp)
+    if not up.ok or not _straight(kinematics, up, T_grasp, T_lifted, options):
+        return GraspPlan(False, f"lift: {up.reason or 'TCP leaves the vertical line'}")
+    approach = free.plan(q_start, q_approach)
+    if not approach.ok:
+        return GraspPlan(False, f"approach: {approach.reason}")
+    retreat = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits, **world).plan(
+        up.q_goal, q_retreat)
+    if not retreat.ok:
+        return GraspPlan(False, f"retreat: {retreat.reason}")
+    return GraspPlan(True, "", [("approach", approach), ("descent", down), ("close", options.close_dwell_s),
+                                ("lift", up), ("retreat", retreat)])
 
 
 def _add(segments, name, plan: MotionPlan) -> bool:

@@ -148,9 +148,16 @@ def smooth_path(path, checker: CollisionChecker, joint_limits: JointLimits, alph
     """(spline, PathCheck) for a spline through the polyline that is free and within the joint limits, or a reason.
 
     Where the spline fails, the midpoints of the straight segments around the failure are added as waypoints (they
-    lie on the free polyline), which pulls the spline towards it.
+    lie on the free polyline), which pulls the spline towards it. A polyline with a waypoint closer than the
+    clearance and the advancement's slack is refused at once: the spline passes through its waypoints, and no
+    refinement moves them.
     """
     waypoints = np.asarray(path, dtype=np.float64)
+    tight = _tight_waypoint(waypoints, checker)
+    if tight is not None:
+        index, distance, a, b = tight
+        return (f"waypoint {index + 1} of {len(waypoints)} is within the clearance and the proof's slack: {a} to {b} "
+                f"is {distance * 1000:.2f} mm")
     for _ in range(max_refinements + 1):
         spline = JointSpline(waypoints, alpha)
         waypoints = spline.waypoints
@@ -161,6 +168,15 @@ def smooth_path(path, checker: CollisionChecker, joint_limits: JointLimits, alph
         segment = int(np.clip(np.searchsorted(spline.parameters, failed_at, side="right") - 1, 0, len(waypoints) - 2))
         waypoints = _insert_midpoints(waypoints, range(max(segment - 1, 0), min(segment + 2, len(waypoints) - 1)))
     return f"no collision-free spline after {max_refinements} refinements"
+
+
+def _tight_waypoint(waypoints, checker: CollisionChecker):
+    """(index, distance m, part, part) of the first waypoint (rad) closer than the checker's clearance plus its
+    advancement slack, or None."""
+    for index, q in enumerate(waypoints):
+        if checker.group_distances(q).min() < checker.clearance_m + checker.advance_slack_m:
+            return (index, *checker.closest_pair(q))
+    return None
 
 
 def _limit_violation(spline: JointSpline, joint_limits: JointLimits):
