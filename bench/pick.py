@@ -4,8 +4,8 @@
    seeded world (offline, no processes), then depth completion, the tube-top finder (over the source rack placed
    by its layout pose), the base mapping and the full grasp-and-place plan of the chosen tube, as `grasp pick`
    does them. Median over the seeds, per method; goal <= 300 ms. Reference: the same with the planner proving
-   every RRT and shortcut edge (the planner before issue 12's speed-up). Each frame is run once by both, untimed,
-   before the timed runs (the first run fills caches: the tube shapes, the cue model's session).
+   every RRT and shortcut edge (the planner before issue 12's speed-up). One unmeasured frame (seed 0) is run
+   first by both (the first run of a process loads the cue model's session); the measured frames are new to both.
 2. Pick cycle (with --cell): whole picks in the simulated cell (ur_rtde, PGI over Modbus RTU, camera port),
    executed by `grasp pick`'s servoJ streams and by the naive executor that stops at every waypoint (moveJ to each,
    URScript's default speed and acceleration); the execution time of both, same worlds, same plans' waypoints.
@@ -28,6 +28,7 @@ sys.path.insert(0, str(REPO))
 
 from bench.machine_load import load_average  # noqa: E402
 from grasp.kinematics.ur_kinematics import URKinematics  # noqa: E402
+from grasp.motion.cell import clear_checker_cache  # noqa: E402
 from grasp.motion.grasp_motion import GraspOptions  # noqa: E402
 from grasp.motion.planner import PlanOptions  # noqa: E402
 from grasp.motion.pose_planning import free_goals, make_planner  # noqa: E402
@@ -65,6 +66,7 @@ def frame_to_trajectory(method, world, layout, arm, q_view, intrinsics, frame, o
     """Stage times (s) of one frame -> trajectory, and whether a plan was found."""
     T_base_ee = arm.forward(q_view) @ np.linalg.inv(arm.T_flange_tcp)
     limits = envelope_limits(SafetyEnvelope(), "ur5")
+    clear_checker_cache()  # each run plans its frame from a cold start, as a pick does
     start = time.perf_counter()
     try:
         perception = perceive(method, frame.rgb, frame.depth_m, intrinsics, T_base_ee, world.T_ee_cam, SIGMA_T,
@@ -88,10 +90,11 @@ def bench_frames(seeds, method_name) -> None:
     """Part 1: median stage times over the seeds, ours against the proven-edge planner."""
     method = completion_method(method_name)
     ours, reference = [], []
+    warm_up = view_frame(0)  # untimed, on a frame not measured: the first run loads the cue model's session
+    for options in (GraspOptions(), PROVEN):
+        frame_to_trajectory(method, *warm_up, options)
     for seed in seeds:
         scene = view_frame(seed)
-        for options in (GraspOptions(), PROVEN):  # untimed: the first run of a frame fills the caches of both
-            frame_to_trajectory(method, *scene, options)
         ours.append(frame_to_trajectory(method, *scene, GraspOptions()))
         reference.append(frame_to_trajectory(method, *scene, PROVEN))
     for name, runs in (("ours", ours), ("reference (proven edges)", reference)):

@@ -45,6 +45,11 @@ def cell_checker(scene: Scene, dh: DHParameters | None = None, clearance_m: floa
     return checker
 
 
+def clear_checker_cache() -> None:
+    """Forget every cached checker (a benchmark's cold start)."""
+    _cache.clear()
+
+
 def _shape_key(shape: Shape) -> tuple:
     """A hashable description of a shape's name, kind, size and pose."""
     return shape.name, shape.kind, tuple(shape.dims), shape.T_frame_shape.tobytes()

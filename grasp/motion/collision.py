@@ -90,12 +90,12 @@ class CollisionChecker:
             self.geometry.addCollisionPair(pin.CollisionPair(a, b))
         self.pair_names = [(self.geometry.geometryObjects[a].name, self.geometry.geometryObjects[b].name)
                            for a, b in pairs]
-        self.geometry_data = self._data_for(range(len(pairs)), margin=True)
+        self.geometry_data = self._margin_data()
         # One query group per moving part; its lever arms bound every pair in it (a self pair's relative motion
         # involves only some of the moving part's joints).
         self.groups, group_levers = [], []
         for part in sorted(set(moving)):
-            self.groups.append(self._data_for([p for p, m in enumerate(moving) if m == part]))
+            self.groups.append(self._group([pairs[p] for p, m in enumerate(moving) if m == part]))
             group_levers.append(levers[part])
         self.group_levers = np.array(group_levers).reshape(-1, 6)
 
@@ -104,20 +104,28 @@ class CollisionChecker:
         queries do not depend on the clearance): cheaper than building a second checker."""
         other = copy.copy(self)
         other.clearance_m = float(clearance_m)
-        other.geometry_data = other._data_for(range(self.pair_count), margin=True)
+        other.geometry_data = other._margin_data()
         return other
 
-    def _data_for(self, pair_indices, margin: bool = False):
-        """A GeometryData in which only the given pairs are active; with `margin`, their collision requests carry
-        the clearance as security margin (needed by `is_free`, not by distance queries)."""
+    def _margin_data(self):
+        """A GeometryData of every pair whose collision requests carry the clearance as security margin (what
+        `is_free` needs; distance queries do not depend on it)."""
         data = pin.GeometryData(self.geometry)
-        data.deactivateAllCollisionPairs()
-        for index in pair_indices:
-            data.activateCollisionPair(index)
-        if margin:
-            for request in data.collisionRequests:
-                request.security_margin = self.clearance_m
+        for request in data.collisionRequests:
+            request.security_margin = self.clearance_m
         return data
+
+    def _group(self, pairs) -> tuple:
+        """(GeometryModel, GeometryData) holding only the given pairs (object ids of self.geometry) and their
+        objects: a GeometryData's cost grows with its model's pairs, and a group has a tenth of them."""
+        model = pin.GeometryModel()
+        ids = {}
+        for a, b in pairs:
+            for index in (a, b):
+                if index not in ids:
+                    ids[index] = model.addGeometryObject(self.geometry.geometryObjects[index])
+            model.addCollisionPair(pin.CollisionPair(ids[a], ids[b]))
+        return model, pin.GeometryData(model)
 
     def _add(self, shape: Shape, joint: int, placement) -> int:
         """Add a shape to the geometry model on a joint (0: the base frame); returns its id."""
@@ -143,8 +151,8 @@ class CollisionChecker:
         minimum is the configuration's clearance."""
         q = np.asarray(q, dtype=np.float64)
         chosen = self.groups if groups is None else [self.groups[g] for g in groups]
-        return np.array([data.distanceResults[pin.computeDistances(self.model, self.data, self.geometry, data, q)]
-                         .min_distance for data in chosen])
+        return np.array([data.distanceResults[pin.computeDistances(self.model, self.data, model, data, q)]
+                         .min_distance for model, data in chosen])
 
     def closest_pair(self, q) -> tuple[float, str, str]:
         """(smallest pair distance in metres, the two part names) at q."""

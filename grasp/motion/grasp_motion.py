@@ -112,6 +112,17 @@ def gripper_blocked(scene: Scene, T_base_tcp, margin_m: float | None = None) -> 
     return closest
 
 
+def blocked_grasp(scene: Scene, tube: Tube, grip_below_top_m: float, yaw_rad: float) -> str | None:
+    """Why the open gripper cannot stand at the grasp pose of `tube` (TCP grip_below_top_m below its top, turned
+    by yaw_rad), or None: a part nearer the scene than the clearance plus the advancement's slack (the descent's
+    proof needs that slack). The gripper's pose there is the same whatever the arm's joint solution, so this rules
+    a grasp out before any IK."""
+    blocked = gripper_blocked(scene, grasp_pose(tube, grip_below_top_m, yaw_rad), scene.clearance_m + ADVANCE_SLACK_M)
+    if blocked is None:
+        return None
+    return f"grasp configuration within the clearance: {blocked[1]} to {blocked[2]} is {blocked[0] * 1000:.1f} mm"
+
+
 def _coal_pose(shape) -> "coal.Transform3s":
     """A shape's pose in its parent frame as coal's transform."""
     return coal.Transform3s(shape.T_frame_shape[:3, :3], shape.T_frame_shape[:3, 3])
@@ -158,12 +169,9 @@ def plan_grasp(scene: Scene, kinematics: URKinematics, tube_name: str, q_start, 
     tube = scene.tube(tube_name)
     T_grasp = grasp_pose(tube, options.grip_below_top_m, options.yaw_rad)
     T_approach = raised(T_grasp, options.approach_height_m)
-    # The gripper's pose there is the same whatever the arm's joint solution; the descent's proof needs the
-    # advancement's slack beyond the clearance.
-    blocked = gripper_blocked(scene, T_grasp, scene.clearance_m + ADVANCE_SLACK_M)
+    blocked = blocked_grasp(scene, tube, options.grip_below_top_m, options.yaw_rad)
     if blocked is not None:
-        return GraspPlan(False, f"grasp configuration within the clearance: {blocked[1]} to {blocked[2]} is "
-                                f"{blocked[0] * 1000:.1f} mm")
+        return GraspPlan(False, blocked)
     free = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits)
     goals = free_goals(kinematics, free.checker, T_approach, q_start)
     if len(goals) == 0:

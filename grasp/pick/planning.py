@@ -13,7 +13,8 @@ from scipy.spatial.transform import Rotation
 from calib.transforms import invert, make_transform
 from grasp.kinematics.ur_kinematics import URKinematics
 from grasp.kinematics.cartesian_line import LineFailed, line_waypoints
-from grasp.motion.grasp_motion import GraspOptions, GraspPlan, plan_grasp, plan_place, raised, tool_down
+from grasp.motion.grasp_motion import (GraspOptions, GraspPlan, blocked_grasp, plan_grasp, plan_place, raised,
+                                       tool_down)
 from grasp.motion.planner import MotionPlan
 from grasp.motion.pose_planning import free_goals, make_planner
 from grasp.motion.scene import Scene, Tube
@@ -166,34 +167,44 @@ def plan_pick(scene: Scene, kinematics: URKinematics, layout: CellLayout, tube: 
     leaves the fingers the room an axis does not), first at the options' grip depth, then at SHALLOW_GRIP_M
     (when shallower). Returns (PickPlan or None, reasons tried)."""
     clock = time.perf_counter()
-    free = make_planner(scene, kinematics)
-    reasons = []
     shallower = (SHALLOW_GRIP_M,) if SHALLOW_GRIP_M < options.grip_below_top_m else ()
-    for depth in (options.grip_below_top_m, *shallower):
-        at_depth = replace(options, grip_below_top_m=depth)
-        T_release = release_pose(layout, slot, tube, at_depth)
-        above = free_goals(kinematics, free.checker, raised(T_release, options.lift_height_m), q_start)
-        if len(above) == 0:
-            return None, reasons + [f"no collision-free IK solution above slot {slot[0]},{slot[1]}"]
-        for turn in GRASP_TURNS_RAD:
-            yaw = layout.source.yaw_rad + turn
-            attempt = replace(at_depth, yaw_rad=yaw)
-            what = f"grip {depth * 1000:.0f} mm, yaw {np.degrees(yaw):.0f} deg"
-            grasp = plan_grasp(scene, kinematics, tube.name, q_start, above[0], attempt, motion_limits)
-            if not grasp.ok:
-                reasons.append(f"{what}: {grasp.reason}")
-                continue
-            q_above = grasp.segments[-1][1].q_goal
-            held = scene.tube(tube.name).shape().moved(invert(kinematics.forward(
-                grasp.segments[1][1].q_goal) @ invert(kinematics.T_flange_tcp)))
-            place = plan_place(scene, kinematics, held, tube.name, q_above, T_release, layout.destination.name,
-                               attempt, motion_limits)
-            if not place.ok:
-                reasons.append(f"{what}: place: {place.reason}")
-                continue
-            return PickPlan(tube, yaw, depth, grasp, place, tuple(slot), T_release, time.perf_counter() - clock,
-                            reasons), reasons
-    return None, reasons
+    attempts = [(depth, layout.source.yaw_rad + turn) for depth in (options.grip_below_top_m, *shallower)
+                for turn in GRASP_TURNS_RAD]
+    # The open gripper at every grasp pose first: in a full rack it rules out most tubes, each in a few tenths of
+    # a millisecond, before any planner or IK.
+    names = [f"grip {depth * 1000:.0f} mm, yaw {np.degrees(yaw):.0f} deg" for depth, yaw in attempts]
+    reasons = [blocked_grasp(scene, scene.tube(tube.name), depth, yaw) for depth, yaw in attempts]
+    reasons = [f"{name}: {reason}" if reason else None for name, reason in zip(names, reasons)]
+    if all(reasons):
+        return None, reasons
+    free = make_planner(scene, kinematics)
+    above_slot = {}
+    for index, (depth, yaw) in enumerate(attempts):
+        if reasons[index]:
+            continue
+        attempt = replace(options, grip_below_top_m=depth, yaw_rad=yaw)
+        T_release = release_pose(layout, slot, tube, attempt)
+        if depth not in above_slot:
+            above_slot[depth] = free_goals(kinematics, free.checker, raised(T_release, options.lift_height_m), q_start)
+        if len(above_slot[depth]) == 0:
+            return None, [r for r in reasons[:index] if r] + [
+                f"no collision-free IK solution above slot {slot[0]},{slot[1]}"]
+        grasp = plan_grasp(scene, kinematics, tube.name, q_start, above_slot[depth][0], attempt, motion_limits)
+        if not grasp.ok:
+            reasons[index] = f"{names[index]}: {grasp.reason}"
+            continue
+        q_above = grasp.segments[-1][1].q_goal
+        held = scene.tube(tube.name).shape().moved(invert(kinematics.forward(
+            grasp.segments[1][1].q_goal) @ invert(kinematics.T_flange_tcp)))
+        place = plan_place(scene, kinematics, held, tube.name, q_above, T_release, layout.destination.name,
+                           attempt, motion_limits)
+        if not place.ok:
+            reasons[index] = f"{names[index]}: place: {place.reason}"
+            continue
+        tried = [r for r in reasons[:index] if r]
+        return PickPlan(tube, yaw, depth, grasp, place, tuple(slot), T_release, time.perf_counter() - clock,
+                        tried), tried
+    return None, [r for r in reasons if r]
 
 
 def placed_tube(plan: PickPlan) -> PlacedTube:
