@@ -12,7 +12,7 @@ from grasp.kinematics import URKinematics
 from grasp.kinematics.cartesian_line import line_deviation_m
 from grasp.motion.cell import cell_checker
 from grasp.motion.collision import ADVANCE_SLACK_M
-from grasp.motion.grasp_motion import GraspOptions, grasp_pose, plan_grasp, raised
+from grasp.motion.grasp_motion import GraspOptions, grasp_pose, gripper_blocked, plan_grasp, raised, tool_down
 from grasp.motion.planner import MotionPlan, smooth_path
 from grasp.motion.spline import CHORD_LENGTH, JointSpline
 from grasp.motion.pose_planning import free_goals, make_planner
@@ -148,3 +148,33 @@ def test_a_line_with_a_waypoint_inside_the_proofs_slack_is_refused_at_once(cell,
     loose = checker.with_clearance(nearest - 2 * ADVANCE_SLACK_M)
     assert not isinstance(smooth_path(descent.waypoints, loose, make_planner(scene, kinematics).joint_limits,
                                       CHORD_LENGTH, 10), str)
+
+
+def test_the_open_gripper_screen_agrees_with_coal_on_every_pair(cell):
+    """gripper_blocked (the upright boxes against the upright tubes from above, the rest through coal) against
+    coal on every gripper part and scene shape: the same verdict at 400 random tool-down poses over the rack, and
+    the reported pair's distance is coal's wherever that pair is apart."""
+    import coal
+
+    scene = cell[0]
+    rng = np.random.default_rng(4)
+    tubes = np.array([[t.x, t.y, t.top_z] for t in scene.tubes])
+    margin = scene.clearance_m
+    blocked_count = 0
+    for _ in range(400):
+        x, y, top = tubes[rng.integers(len(tubes))] + [*rng.normal(0.0, 0.012, 2), rng.uniform(-0.04, 0.03)]
+        T_tcp = make_transform(tool_down(rng.uniform(-np.pi, np.pi)), (x, y, top))
+        T_flange = T_tcp @ invert(scene.gripper.T_flange_tcp())
+        parts = [part.shape.moved(T_flange) for part in scene.gripper.parts()]
+        pairs = [(coal.distance(p.coal_geometry(), coal.Transform3s(p.T_frame_shape[:3, :3], p.T_frame_shape[:3, 3]),
+                                s.coal_geometry(), coal.Transform3s(s.T_frame_shape[:3, :3], s.T_frame_shape[:3, 3]),
+                                coal.DistanceRequest(), coal.DistanceResult()), p.name, s.name)
+                 for p in parts for s in scene.environment()]
+        nearest = min(pairs)
+        found = gripper_blocked(scene, T_tcp, margin)
+        assert (found is not None) == (nearest[0] < margin), (found, nearest)
+        blocked_count += found is not None
+        reported = {(a, b): d for d, a, b in pairs}[found[1:]] if found is not None else None
+        if reported is not None and reported > 0.0:
+            assert found[0] == pytest.approx(reported, abs=1e-6)
+    assert 40 < blocked_count < 360  # both verdicts are exercised

@@ -91,12 +91,17 @@ def tool_down(yaw_rad: float = 0.0) -> np.ndarray:
 
 
 def gripper_blocked(scene: Scene, T_base_tcp, margin_m: float | None = None) -> tuple[float, str, str] | None:
-    """(distance m, gripper part, scene shape) of the closest pair when the open gripper with its TCP at T_base_tcp
-    comes closer to the scene than margin_m (default: the scene's clearance), else None. Pairs whose axis-aligned
-    bounding boxes are that far apart are not queried (they cannot be closer)."""
+    """(distance m, gripper part, scene shape) of a pair nearer than margin_m (default: the scene's clearance) when
+    the open gripper with its TCP at T_base_tcp comes that close to the scene, else None: the nearest such pair of
+    an upright part and a tube at its height when there is one (decided from above, `_upright_near_tube`), else
+    the nearest pair through coal. Pairs whose axis-aligned bounding boxes are that far apart are not queried
+    (they cannot be closer)."""
     margin_m = scene.clearance_m if margin_m is None else margin_m
     T_base_flange = np.asarray(T_base_tcp) @ invert(scene.gripper.T_flange_tcp())
     parts = [part.shape.moved(T_base_flange) for part in scene.gripper.parts()]
+    near_tube = _upright_near_tube(parts, scene, margin_m)
+    if near_tube is not None:
+        return near_tube
     shapes = scene.environment()
     part_low, part_high = map(np.array, zip(*(part.box_bounds for part in parts)))
     shape_low, shape_high = map(np.array, zip(*(shape.box_bounds for shape in shapes)))
@@ -110,6 +115,29 @@ def gripper_blocked(scene: Scene, T_base_tcp, margin_m: float | None = None) -> 
         if distance < margin_m and (closest is None or distance < closest[0]):
             closest = (float(distance), part.name, shape.name)
     return closest
+
+
+def _upright_near_tube(boxes, scene: Scene, margin_m: float) -> tuple[float, str, str] | None:
+    """(distance m, box, tube) of the nearest pair nearer than margin_m among the gripper's boxes standing upright
+    (their z axis vertical) and the scene's upright tubes whose height range they share, else None. Two upright
+    prisms at a shared height are as far apart as their outlines seen from above (negative: the outlines overlap),
+    so this is exact for those pairs, and all of them together cost about as much as one coal query."""
+    upright = [box for box in boxes if abs(box.T_frame_shape[2, 2]) > 1.0 - 1e-9]
+    if not upright or not scene.tubes:
+        return None
+    centres, radii, spans = scene.tube_columns
+    T = np.array([box.T_frame_shape for box in upright])
+    half = np.array([box.dims for box in upright]) / 2
+    shared = ((spans[None, :, 0] < (T[:, 2, 3] + half[:, 2])[:, None])
+              & (spans[None, :, 1] > (T[:, 2, 3] - half[:, 2])[:, None]))
+    local = np.abs(np.einsum("bnk,bkj->bnj", centres[None] - T[:, None, :2, 3], T[:, :2, :2]))
+    outside = np.linalg.norm(np.maximum(local - half[:, None, :2], 0.0), axis=2)
+    inside = np.min(half[:, None, :2] - local, axis=2)
+    distance = np.where(shared, np.where(outside > 0.0, outside, -inside) - radii[None], np.inf)
+    box, tube = np.unravel_index(int(np.argmin(distance)), distance.shape)
+    if distance[box, tube] >= margin_m:
+        return None
+    return float(distance[box, tube]), upright[box].name, scene.tubes[tube].name
 
 
 def blocked_grasp(scene: Scene, tube: Tube, grip_below_top_m: float, yaw_rad: float) -> str | None:

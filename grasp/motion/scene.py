@@ -17,7 +17,7 @@ Scene YAML (all keys optional except where noted; metres and radians, UR control
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -72,6 +72,12 @@ class Scene:
         shapes = [s for s in (self.table, self.rack) if s is not None]
         shapes += [tube.shape() for tube in self.tubes if tube.name != without_tube]
         return shapes + list(self.obstacles)
+
+    @cached_property
+    def tube_columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The tubes as arrays: axis positions (n, 2), radii (n,) and [bottom, top] heights (n, 2), metres."""
+        return (np.array([[t.x, t.y] for t in self.tubes]).reshape(-1, 2), np.array([t.radius for t in self.tubes]),
+                np.array([[t.bottom_z, t.top_z] for t in self.tubes]).reshape(-1, 2))
 
     def tube(self, name: str) -> Tube:
         """The tube called `name` (ValueError when there is none)."""
