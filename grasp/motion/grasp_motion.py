@@ -4,9 +4,10 @@ the place motion that follows it: straight down into a slot, open, straight up.
 Each arm segment is a checked spline with time-optimal timing. The approach and the retreat are RRT-Connect
 plans; the descent and the lift are Cartesian lines (IK every 5 mm, spline through them, TCP line deviation
 checked). After the close, the tube moves with the flange: it is checked against everything, except during the
-lift against the rack it slides out of and the table below it, and the tube and the fingers are not held to the
-clearance from the standing tubes they start closer to than that (the vertical lift only moves them along or away;
-it is refused when one is within MIN_LIFT_GAP_M). The lift goes high enough for the tube's bottom to clear every
+lift against the rack it slides out of and the table below it; and during the lift nothing on the flange (the
+gripper, the tube) is checked against the standing tubes: a vertical line moves every part on the flange along an
+upright tube or away from it, never closer (the line is held to line_tolerance_m; the lift is refused when a part
+starts within MIN_LIFT_GAP_M of one). The lift goes high enough for the tube's bottom to clear every
 standing tube.
 """
 
@@ -156,13 +157,12 @@ def _coal_pose(shape) -> "coal.Transform3s":
     return coal.Transform3s(shape.T_frame_shape[:3, :3], shape.T_frame_shape[:3, 3])
 
 
-def _close_to_standing_tubes(checker, q, standing: set) -> dict[tuple[str, str], float]:
-    """{(part, standing tube): distance (m)} of the checked pairs with a standing tube that are closer than the
-    checker's clearance and its advancement slack at q (nearer than that, a path's proof cannot pass them): what a
-    vertical lift from q moves along or away from."""
+def _flange_to_standing_tubes(checker, q, flange: set, standing: set) -> dict[tuple[str, str], float]:
+    """{(part, standing tube): distance (m)} at q of the checked pairs of a part on the flange and a standing
+    tube: what a vertical lift from q moves along or away from."""
     distances = checker.pair_distances(q)
     return {pair: float(d) for pair, d in zip(checker.pair_names, distances)
-            if d < checker.clearance_m + checker.advance_slack_m and (pair[0] in standing or pair[1] in standing)}
+            if (pair[0] in flange and pair[1] in standing) or (pair[1] in flange and pair[0] in standing)}
 
 
 def _lift_height(scene: Scene, tube: Tube, options: GraspOptions) -> float:
@@ -220,16 +220,15 @@ def plan_grasp(scene: Scene, kinematics: URKinematics, tube_name: str, q_start, 
     q_grasp = descent[-1]
     held = tube.shape().moved(invert(kinematics.forward(q_grasp) @ invert(kinematics.T_flange_tcp)))
     world = dict(held=held, held_tube=tube.name, gripper_gap_m=2 * tube.radius)
-    ignored = [(tube.name, "rack"), (tube.name, "table")]
-    lifting = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits, ignored_pairs=ignored,
-                           **world)
-    close = _close_to_standing_tubes(lifting.checker, q_grasp, {t.name for t in scene.tubes} - {tube.name})
-    if close:
-        nearest = min(close, key=close.get)
-        if close[nearest] < MIN_LIFT_GAP_M:
-            return GraspPlan(False, f"lift: {nearest[0]} is {1000 * close[nearest]:.1f} mm from {nearest[1]}")
-        lifting = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits,
-                               ignored_pairs=ignored + list(close), **world)
+    carrying = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits, **world)
+    flange = {part.shape.name for part in scene.gripper.parts()} | {tube.name}
+    along = _flange_to_standing_tubes(carrying.checker, q_grasp, flange, {t.name for t in scene.tubes} - {tube.name})
+    if along:
+        nearest = min(along, key=along.get)
+        if along[nearest] < MIN_LIFT_GAP_M:
+            return GraspPlan(False, f"lift: {nearest[0]} is {1000 * along[nearest]:.1f} mm from {nearest[1]}")
+    lifting = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits,
+                           ignored_pairs=[(tube.name, "rack"), (tube.name, "table"), *along], **world)
     T_lifted = raised(T_grasp, _lift_height(scene, tube, options))
     try:
         lift = line_waypoints(kinematics, T_grasp, T_lifted, q_grasp)
@@ -245,8 +244,7 @@ def plan_grasp(scene: Scene, kinematics: URKinematics, tube_name: str, q_start, 
     approach = free.plan(q_start, q_approach)
     if not approach.ok:
         return GraspPlan(False, f"approach: {approach.reason}")
-    retreat = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits, **world).plan(
-        up.q_goal, q_retreat)
+    retreat = carrying.plan(up.q_goal, q_retreat)
     if not retreat.ok:
         return GraspPlan(False, f"retreat: {retreat.reason}")
     return GraspPlan(True, "", [("approach", approach), ("descent", down), ("close", options.close_dwell_s),

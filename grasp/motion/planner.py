@@ -148,16 +148,11 @@ def smooth_path(path, checker: CollisionChecker, joint_limits: JointLimits, alph
     """(spline, PathCheck) for a spline through the polyline that is free and within the joint limits, or a reason.
 
     Where the spline fails, the midpoints of the straight segments around the failure are added as waypoints (they
-    lie on the free polyline), which pulls the spline towards it. A polyline with a waypoint closer than the
-    clearance and the advancement's slack is refused at once: the spline passes through its waypoints, and no
-    refinement moves them.
+    lie on the free polyline), which pulls the spline towards it. When a waypoint of the failed segment is itself
+    closer than the clearance and the advancement's slack, the polyline is refused at once: the spline passes
+    through its waypoints, and no refinement moves them.
     """
     waypoints = np.asarray(path, dtype=np.float64)
-    tight = _tight_waypoint(waypoints, checker)
-    if tight is not None:
-        index, distance, a, b = tight
-        return (f"waypoint {index + 1} of {len(waypoints)} is within the clearance and the proof's slack: {a} to {b} "
-                f"is {distance * 1000:.2f} mm")
     for _ in range(max_refinements + 1):
         spline = JointSpline(waypoints, alpha)
         waypoints = spline.waypoints
@@ -166,16 +161,21 @@ def smooth_path(path, checker: CollisionChecker, joint_limits: JointLimits, alph
         if failed_at is None:
             return spline, check
         segment = int(np.clip(np.searchsorted(spline.parameters, failed_at, side="right") - 1, 0, len(waypoints) - 2))
+        tight = _tight_waypoint(waypoints, (segment, segment + 1), checker)
+        if tight is not None:
+            index, distance, a, b = tight
+            return (f"waypoint {index + 1} of {len(waypoints)} is within the clearance and the proof's slack: {a} to "
+                    f"{b} is {distance * 1000:.2f} mm")
         waypoints = _insert_midpoints(waypoints, range(max(segment - 1, 0), min(segment + 2, len(waypoints) - 1)))
     return f"no collision-free spline after {max_refinements} refinements"
 
 
-def _tight_waypoint(waypoints, checker: CollisionChecker):
-    """(index, distance m, part, part) of the first waypoint (rad) closer than the checker's clearance plus its
-    advancement slack, or None."""
-    for index, q in enumerate(waypoints):
-        if checker.group_distances(q).min() < checker.clearance_m + checker.advance_slack_m:
-            return (index, *checker.closest_pair(q))
+def _tight_waypoint(waypoints, indices, checker: CollisionChecker):
+    """(index, distance m, part, part) of the first of the listed waypoints (rad) closer than the checker's
+    clearance plus its advancement slack, or None."""
+    for index in indices:
+        if checker.group_distances(waypoints[index]).min() < checker.clearance_m + checker.advance_slack_m:
+            return (index, *checker.closest_pair(waypoints[index]))
     return None
 
 
