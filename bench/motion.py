@@ -39,6 +39,7 @@ import ur_analytic_ik  # noqa: E402
 from bench.machine_load import load_average  # noqa: E402
 from calib.transforms import make_transform  # noqa: E402
 from grasp.kinematics import URKinematics  # noqa: E402
+from grasp.motion.cell import clear_checker_cache  # noqa: E402
 from grasp.motion.grasp_motion import GraspOptions, plan_grasp  # noqa: E402
 from grasp.motion.planner import PlanOptions  # noqa: E402
 from grasp.motion.pose_planning import free_goals, make_planner  # noqa: E402
@@ -86,7 +87,9 @@ def seeded_plans(planner, q_a, q_b, trials):
 
 
 def grasp_ms(scene, arm, tube_name, q_start, options) -> float:
-    """Time (ms) of the whole grasp plan of one tube (planners built inside, as an executor does per scene)."""
+    """Time (ms) of the whole grasp plan of one tube (planners built inside, as an executor does per scene), from
+    a cold start: no checker cached by an earlier run."""
+    clear_checker_cache()
     start = time.perf_counter()
     plan = plan_grasp(scene, arm, tube_name, q_start, options=options)
     elapsed = (time.perf_counter() - start) * 1e3
