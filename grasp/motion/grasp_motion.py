@@ -94,15 +94,30 @@ def tool_down(yaw_rad: float = 0.0) -> np.ndarray:
 def gripper_blocked(scene: Scene, T_base_tcp, margin_m: float | None = None) -> tuple[float, str, str] | None:
     """(distance m, gripper part, scene shape) of a pair nearer than margin_m (default: the scene's clearance) when
     the open gripper with its TCP at T_base_tcp comes that close to the scene, else None: the nearest such pair of
-    an upright part and a tube at its height when there is one (decided from above, `_upright_near_tube`), else
-    the nearest pair through coal. Pairs whose axis-aligned bounding boxes are that far apart are not queried
-    (they cannot be closer)."""
+    an upright part and a tube at its height when there is one (decided from above, `_upright_near_tubes`), else
+    the nearest pair through coal."""
+    return grippers_blocked(scene, [T_base_tcp], margin_m)[0]
+
+
+def grippers_blocked(scene: Scene, poses, margin_m: float | None = None) -> list:
+    """gripper_blocked at each of several TCP poses (4x4, base frame); the upright pairs of all of them are
+    decided in one computation."""
     margin_m = scene.clearance_m if margin_m is None else margin_m
-    T_base_flange = np.asarray(T_base_tcp) @ invert(scene.gripper.T_flange_tcp())
-    parts = [part.shape.moved(T_base_flange) for part in scene.gripper.parts()]
-    near_tube = _upright_near_tube(parts, scene, margin_m)
-    if near_tube is not None:
-        return near_tube
+    T_tcp_flange = invert(scene.gripper.T_flange_tcp())
+    gripper = scene.gripper.parts()
+    posed = [[part.shape.moved(np.asarray(T) @ T_tcp_flange) for part in gripper] for T in poses]
+    near = _upright_near_tubes([part for parts in posed for part in parts], scene, margin_m)
+    found = []
+    for index, parts in enumerate(posed):
+        hits = [hit for hit in near[index * len(gripper):(index + 1) * len(gripper)] if hit is not None]
+        found.append(min(hits) if hits else _coal_blocked(parts, scene, margin_m))
+    return found
+
+
+def _coal_blocked(parts, scene: Scene, margin_m: float) -> tuple[float, str, str] | None:
+    """(distance m, part, shape) of the nearest pair of the posed gripper parts and the scene's shapes nearer than
+    margin_m, through coal, else None. Pairs whose axis-aligned bounding boxes are that far apart are not queried
+    (they cannot be closer)."""
     shapes = scene.environment()
     part_low, part_high = map(np.array, zip(*(part.box_bounds for part in parts)))
     shape_low, shape_high = map(np.array, zip(*(shape.box_bounds for shape in shapes)))
@@ -118,38 +133,41 @@ def gripper_blocked(scene: Scene, T_base_tcp, margin_m: float | None = None) -> 
     return closest
 
 
-def _upright_near_tube(boxes, scene: Scene, margin_m: float) -> tuple[float, str, str] | None:
-    """(distance m, box, tube) of the nearest pair nearer than margin_m among the gripper's boxes standing upright
-    (their z axis vertical) and the scene's upright tubes whose height range they share, else None. Two upright
-    prisms at a shared height are as far apart as their outlines seen from above (negative: the outlines overlap),
-    so this is exact for those pairs, and all of them together cost about as much as one coal query."""
-    upright = [box for box in boxes if abs(box.T_frame_shape[2, 2]) > 1.0 - 1e-9]
+def _upright_near_tubes(boxes, scene: Scene, margin_m: float) -> list:
+    """Per box, (distance m, box, tube) of its nearest upright tube at a shared height when that is nearer than
+    margin_m, else None; boxes that do not stand upright (z axis vertical) get None. Two upright prisms at a shared
+    height are as far apart as their outlines seen from above (negative: the outlines overlap), so this is exact
+    for those pairs, and all of them together cost about as much as one coal query."""
+    found = [None] * len(boxes)
+    upright = [index for index, box in enumerate(boxes) if abs(box.T_frame_shape[2, 2]) > 1.0 - 1e-9]
     if not upright or not scene.tubes:
-        return None
+        return found
     centres, radii, spans = scene.tube_columns
-    T = np.array([box.T_frame_shape for box in upright])
-    half = np.array([box.dims for box in upright]) / 2
+    T = np.array([boxes[index].T_frame_shape for index in upright])
+    half = np.array([boxes[index].dims for index in upright]) / 2
     shared = ((spans[None, :, 0] < (T[:, 2, 3] + half[:, 2])[:, None])
               & (spans[None, :, 1] > (T[:, 2, 3] - half[:, 2])[:, None]))
     local = np.abs(np.einsum("bnk,bkj->bnj", centres[None] - T[:, None, :2, 3], T[:, :2, :2]))
     outside = np.linalg.norm(np.maximum(local - half[:, None, :2], 0.0), axis=2)
     inside = np.min(half[:, None, :2] - local, axis=2)
     distance = np.where(shared, np.where(outside > 0.0, outside, -inside) - radii[None], np.inf)
-    box, tube = np.unravel_index(int(np.argmin(distance)), distance.shape)
-    if distance[box, tube] >= margin_m:
-        return None
-    return float(distance[box, tube]), upright[box].name, scene.tubes[tube].name
+    nearest = np.argmin(distance, axis=1)
+    for row, index in enumerate(upright):
+        d = distance[row, nearest[row]]
+        if d < margin_m:
+            found[index] = (float(d), boxes[index].name, scene.tubes[nearest[row]].name)
+    return found
 
 
-def blocked_grasp(scene: Scene, tube: Tube, grip_below_top_m: float, yaw_rad: float) -> str | None:
-    """Why the open gripper cannot stand at the grasp pose of `tube` (TCP grip_below_top_m below its top, turned
-    by yaw_rad), or None: a part nearer the scene than the clearance plus the advancement's slack (the descent's
-    proof needs that slack). The gripper's pose there is the same whatever the arm's joint solution, so this rules
-    a grasp out before any IK."""
-    blocked = gripper_blocked(scene, grasp_pose(tube, grip_below_top_m, yaw_rad), scene.clearance_m + ADVANCE_SLACK_M)
-    if blocked is None:
-        return None
-    return f"grasp configuration within the clearance: {blocked[1]} to {blocked[2]} is {blocked[0] * 1000:.1f} mm"
+def blocked_grasps(scene: Scene, tube: Tube, attempts) -> list:
+    """For each (grip_below_top_m, yaw_rad) of `attempts`, why the open gripper cannot stand at that grasp pose of
+    `tube` (TCP that far below its top, turned by yaw_rad), or None: a part nearer the scene than the clearance
+    plus the advancement's slack (the descent's proof needs that slack). The gripper's pose there is the same
+    whatever the arm's joint solution, so this rules a grasp out before any IK."""
+    found = grippers_blocked(scene, [grasp_pose(tube, depth, yaw) for depth, yaw in attempts],
+                             scene.clearance_m + ADVANCE_SLACK_M)
+    return [None if hit is None else f"grasp configuration within the clearance: {hit[1]} to {hit[2]} is "
+            f"{hit[0] * 1000:.1f} mm" for hit in found]
 
 
 def _coal_pose(shape) -> "coal.Transform3s":
@@ -197,7 +215,7 @@ def plan_grasp(scene: Scene, kinematics: URKinematics, tube_name: str, q_start, 
     tube = scene.tube(tube_name)
     T_grasp = grasp_pose(tube, options.grip_below_top_m, options.yaw_rad)
     T_approach = raised(T_grasp, options.approach_height_m)
-    blocked = blocked_grasp(scene, tube, options.grip_below_top_m, options.yaw_rad)
+    blocked = blocked_grasps(scene, tube, [(options.grip_below_top_m, options.yaw_rad)])[0]
     if blocked is not None:
         return GraspPlan(False, blocked)
     free = make_planner(scene, kinematics, options.plan, motion_limits=motion_limits)

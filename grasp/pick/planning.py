@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 from calib.transforms import invert, make_transform
 from grasp.kinematics.ur_kinematics import URKinematics
 from grasp.kinematics.cartesian_line import LineFailed, line_waypoints
-from grasp.motion.grasp_motion import (GraspOptions, GraspPlan, blocked_grasp, plan_grasp, plan_place, raised,
+from grasp.motion.grasp_motion import (GraspOptions, GraspPlan, blocked_grasps, plan_grasp, plan_place, raised,
                                        tool_down)
 from grasp.motion.planner import MotionPlan
 from grasp.motion.pose_planning import free_goals, make_planner
@@ -173,7 +173,7 @@ def plan_pick(scene: Scene, kinematics: URKinematics, layout: CellLayout, tube: 
     # The open gripper at every grasp pose first: in a full rack it rules out most tubes, each in a few tenths of
     # a millisecond, before any planner or IK.
     names = [f"grip {depth * 1000:.0f} mm, yaw {np.degrees(yaw):.0f} deg" for depth, yaw in attempts]
-    reasons = [blocked_grasp(scene, scene.tube(tube.name), depth, yaw) for depth, yaw in attempts]
+    reasons = blocked_grasps(scene, scene.tube(tube.name), attempts)
     reasons = [f"{name}: {reason}" if reason else None for name, reason in zip(names, reasons)]
     if all(reasons):
         return None, reasons
