@@ -12,7 +12,8 @@ from grasp.kinematics import URKinematics
 from grasp.kinematics.cartesian_line import line_deviation_m
 from grasp.motion.cell import cell_checker
 from grasp.motion.collision import ADVANCE_SLACK_M
-from grasp.motion.grasp_motion import GraspOptions, grasp_pose, gripper_blocked, plan_grasp, raised, tool_down
+from grasp.motion.grasp_motion import (GraspOptions, blocked_grasps, grasp_pose, gripper_blocked, plan_grasp, raised,
+                                       tool_down)
 from grasp.motion.planner import MotionPlan, smooth_path
 from grasp.motion.spline import CHORD_LENGTH, JointSpline
 from grasp.motion.pose_planning import free_goals, make_planner
@@ -178,3 +179,16 @@ def test_the_open_gripper_screen_agrees_with_coal_on_every_pair(cell):
         if reported is not None and reported > 0.0:
             assert found[0] == pytest.approx(reported, abs=1e-6)
     assert 40 < blocked_count < 360  # both verdicts are exercised
+
+
+def test_the_grasp_poses_of_a_tube_screened_at_once_get_the_reasons_of_one_by_one(cell):
+    """blocked_grasps over a tube's grasp poses (two depths, four turns) against the same poses one at a time, for
+    every tube of the rack (at the default 10 mm clearance the diagonal turns bring a finger to a neighbour)."""
+    scene = cell[0]
+    attempts = [(depth, yaw) for depth in (0.015, 0.010) for yaw in (0.0, np.pi / 2, np.pi / 4, -np.pi / 4)]
+    blocked = 0
+    for tube in scene.tubes:
+        together = blocked_grasps(scene, tube, attempts)
+        assert together == [blocked_grasps(scene, tube, [attempt])[0] for attempt in attempts]
+        blocked += sum(reason is not None for reason in together)
+    assert 0 < blocked < len(attempts) * len(scene.tubes)
