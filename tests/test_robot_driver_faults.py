@@ -52,17 +52,17 @@ def _sine_trajectory(q0, seconds: float):
     return times, np.asarray(q0) + np.outer(offset, [1, 0, 0, 0, 0, 0])
 
 
-SETTLE_WITHIN_S = 2.0  # servoJ's first-order lag (0.1 s) toward the last target, or ur_rtde's stop on reconnect
+DROPPED_LINK_SETTLE_S = 2.0  # servoJ's first-order lag (0.1 s) toward the last target, or ur_rtde's stop on reconnect
 
 
-def _assert_stopped_sending(emulator):
-    """No servo command arrives any more, and the arm comes to rest within SETTLE_WITHIN_S (at once after a
-    safety stop; after a dropped link it may still close in on the last target it was sent)."""
+def _assert_stopped_sending(emulator, settle_within_s: float = 0.0):
+    """No servo command arrives any more, and 0.2 s after the fault the arm is at rest, or (after a dropped link,
+    which may leave it closing in on the last target it was sent) it comes to rest within settle_within_s more."""
     with emulator.faults() as faults:
         first = faults.status()["stats"]["servo_commands"]
         time.sleep(0.2)
         assert faults.status()["stats"]["servo_commands"] == first
-        deadline = time.monotonic() + SETTLE_WITHIN_S
+        deadline = time.monotonic() + settle_within_s
         while max(abs(v) for v in faults.status()["qd"]) >= 1e-6 and time.monotonic() < deadline:
             time.sleep(0.05)
         status = faults.status()
@@ -117,7 +117,7 @@ def test_emergency_stop_during_movej(emulator):
 @pytest.mark.parametrize("emulator", ["127.0.0.23"], indirect=True)
 def test_dropped_connection_during_servo_stream(emulator):
     _stream_until_fault(emulator, "drop_connection", errors.ConnectionLost)
-    _assert_stopped_sending(emulator)
+    _assert_stopped_sending(emulator, DROPPED_LINK_SETTLE_S)
 
 
 @pytest.mark.parametrize("emulator", ["127.0.0.24"], indirect=True)
