@@ -7,6 +7,8 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+
 from conftest import REPO
 
 HANGING = """
@@ -35,3 +37,29 @@ def test_a_hanging_stop_still_ends_the_process():
     finally:
         process.kill()
         process.wait(timeout=5)
+
+
+QUICK = """
+import sys
+from sim import foreground
+foreground.POLL_S = 1e-4  # the wait loop turns as fast as it can: a signal meets it at every point of it
+class Quick:
+    def ready_line(self):
+        return "ready"
+    def stop(self):
+        pass
+sys.exit(foreground.serve_until_signalled(Quick(), sys.stdout))
+"""
+
+
+def test_a_signal_at_any_moment_of_the_wait_ends_the_process():
+    for delay_s in np.linspace(0.0, 0.02, 12):
+        process = subprocess.Popen([sys.executable, "-c", QUICK], cwd=REPO, stdout=subprocess.PIPE, text=True)
+        try:
+            assert process.stdout.readline().strip() == "ready"
+            time.sleep(delay_s)
+            process.send_signal(signal.SIGTERM)
+            assert process.wait(timeout=5) == 0
+        finally:
+            process.kill()
+            process.wait(timeout=5)
