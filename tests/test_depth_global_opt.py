@@ -70,4 +70,5 @@ def test_a_depth_prior_holds_a_region_whose_normals_are_wrong():
     anchored_error = np.median(np.abs(anchored - depth)[inside])
     assert free_error > 0.01 and anchored_error < 0.4 * free_error
     assert np.max(np.abs(anchored - depth)[~inside]) < 1e-6
-    assert np.array_equal(free, unweighted)
+    assert np.max(np.abs(free - unweighted)) < 1e-6  # the same solution, to the solver's tolerance (the prior only
+    # changes where conjugate gradients starts)
