@@ -44,12 +44,19 @@ def normals_from_depth(depth_m: np.ndarray, intrinsics: Intrinsics, smooth_px: f
         blur = lambda image: cv2.GaussianBlur(image, (0, 0), smooth_px)  # noqa: E731
         weight = blur(valid)
         depth = np.where(depth > 0, np.divide(blur(depth), weight, out=np.zeros_like(depth), where=weight > 0), 0)
-    points = depth[..., None] * pixel_rays(intrinsics)
-    du = np.zeros_like(points)
-    dv = np.zeros_like(points)
-    du[:, 1:-1] = points[:, 2:] - points[:, :-2]
-    dv[1:-1, :] = points[2:, :] - points[:-2, :]
-    normals = normalised(np.cross(dv, du))
+    # The back-projected points' coordinates as separate images (twice np.cross's speed on H x W x 3, same sums).
+    x = depth * ((np.arange(intrinsics.width_px) - intrinsics.cx) / intrinsics.fx)[None, :]
+    y = depth * ((intrinsics.cy - np.arange(intrinsics.height_px)) / intrinsics.fy)[:, None]
+    du = np.zeros((3, *depth.shape))  # central differences along a row, then down a column
+    dv = np.zeros((3, *depth.shape))
+    for axis, coordinate in enumerate((x, y, -depth)):
+        np.subtract(coordinate[:, 2:], coordinate[:, :-2], out=du[axis, :, 1:-1])
+        np.subtract(coordinate[2:, :], coordinate[:-2, :], out=dv[axis, 1:-1, :])
+    cross = np.empty((*depth.shape, 3))  # dv x du
+    cross[..., 0] = dv[1] * du[2] - dv[2] * du[1]
+    cross[..., 1] = dv[2] * du[0] - dv[0] * du[2]
+    cross[..., 2] = dv[0] * du[1] - dv[1] * du[0]
+    normals = normalised(cross)
     known = depth > 0
     known[:, 1:-1] &= known[:, 2:] & known[:, :-2]
     known[1:-1, :] &= known[2:, :] & known[:-2, :]

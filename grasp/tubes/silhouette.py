@@ -39,14 +39,22 @@ RIM_SAMPLES = 32
 RIM_SIGMA_PX = 1.0
 BOUNDARY_DILATION_PX = 3
 UNENDED_SIGMA_M = 0.05  # the height of a silhouette with no seen end: at least the run's, maybe far more
+SAMPLE_ROW_PX = 1024
 
 
 def _sample(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
-    """Nearest-pixel values of a float32 image at (..., 2) pixel coordinates (0 outside)."""
+    """Nearest-pixel values of a float32 image at (..., 2) pixel coordinates (0 outside). The coordinates go to
+    cv2.remap as rows of SAMPLE_ROW_PX (padded outside the image), as its maps must stay under 32767 rows."""
     flat = pixels.reshape(-1, 2).astype(np.float32)
-    values = cv2.remap(image, flat[:, :1], flat[:, 1:], cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+    count = len(flat)
+    if not count:
+        return np.zeros(pixels.shape[:-1], np.float32)
+    padded = np.full((-(-count // SAMPLE_ROW_PX) * SAMPLE_ROW_PX, 2), -1.0, np.float32)
+    padded[:count] = flat
+    rows = padded.reshape(-1, SAMPLE_ROW_PX, 2)
+    values = cv2.remap(image, rows[..., 0], rows[..., 1], cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
                        borderValue=0)
-    return values.reshape(pixels.shape[:-1])
+    return values.ravel()[:count].reshape(pixels.shape[:-1])
 
 
 def _first_plateau_middle(support: np.ndarray) -> int:
@@ -76,21 +84,23 @@ def silhouette_tops(mask: np.ndarray, boundary_probability: np.ndarray, intrinsi
     angles = np.linspace(0, 2 * np.pi, RIM_SAMPLES, endpoint=False)
     ring = np.column_stack([np.cos(angles), np.sin(angles)]) @ plane_basis(normal)
     gap = int(round(MASK_GAP_M / HEIGHT_STEP_M))
+    # Every open hole's axis at once: whether the mask covers it, then the far side of the occupied ones.
+    open_holes = [index for index in range(rack.rows * rack.cols)
+                  if (index // rack.cols, index % rack.cols) not in taken]
+    axes = pose.holes_cam()[open_holes][:, None, :] + heights[None, :, None] * normal
+    on_axes = _sample(mask_f, project(axes, intrinsics)) > 0
+    occupancies = on_axes[:, low].mean(axis=1)
+    occupied = np.flatnonzero(occupancies >= MIN_OCCUPIED)
+    away = axes[occupied] / np.linalg.norm(axes[occupied], axis=-1, keepdims=True)
+    away -= (away @ normal)[..., None] * normal
+    away /= np.maximum(np.linalg.norm(away, axis=-1, keepdims=True), 1e-9)
+    far_pixels_all = project(axes[occupied] + radii[1] * away, intrinsics)
+    far_sides = _sample(mask_f, far_pixels_all) > 0
     tops = []
-    for index, foot in enumerate(pose.holes_cam()):
+    for k, slot in enumerate(occupied):
+        index, axis, on_axis, occupancy = open_holes[slot], axes[slot], on_axes[slot], float(occupancies[slot])
         hole = (index // rack.cols, index % rack.cols)
-        if hole in taken:
-            continue
-        axis = foot + heights[:, None] * normal
-        on_axis = _sample(mask_f, project(axis, intrinsics)) > 0
-        occupancy = float(on_axis[low].mean())
-        if occupancy < MIN_OCCUPIED:
-            continue
-        away = axis / np.linalg.norm(axis, axis=1, keepdims=True)
-        away -= (away @ normal)[:, None] * normal
-        away /= np.maximum(np.linalg.norm(away, axis=1, keepdims=True), 1e-9)
-        far_pixels = project(axis + radii[1] * away, intrinsics)
-        far_side = _sample(mask_f, far_pixels) > 0
+        far_pixels, far_side = far_pixels_all[k], far_sides[k]
         end, stop = _silhouette_end(far_side, heights, gap)
         # A silhouette that runs to the search's top or out of the image (or into another's) has no seen end.
         ended = stop is not None and bool(np.all(_inside(far_pixels[end + 1:stop + 1], mask_f.shape)))
