@@ -44,19 +44,21 @@ def normals_from_depth(depth_m: np.ndarray, intrinsics: Intrinsics, smooth_px: f
         blur = lambda image: cv2.GaussianBlur(image, (0, 0), smooth_px)  # noqa: E731
         weight = blur(valid)
         depth = np.where(depth > 0, np.divide(blur(depth), weight, out=np.zeros_like(depth), where=weight > 0), 0)
-    # The back-projected points' coordinates as separate images (twice np.cross's speed on H x W x 3, same sums).
+    # The back-projected points' coordinates as separate images, differenced at the interior pixels only (the
+    # border has no central difference and no normal): three times np.cross's speed on H x W x 3, same sums.
     x = depth * ((np.arange(intrinsics.width_px) - intrinsics.cx) / intrinsics.fx)[None, :]
     y = depth * ((intrinsics.cy - np.arange(intrinsics.height_px)) / intrinsics.fy)[:, None]
-    du = np.zeros((3, *depth.shape))  # central differences along a row, then down a column
-    dv = np.zeros((3, *depth.shape))
-    for axis, coordinate in enumerate((x, y, -depth)):
-        np.subtract(coordinate[:, 2:], coordinate[:, :-2], out=du[axis, :, 1:-1])
-        np.subtract(coordinate[2:, :], coordinate[:-2, :], out=dv[axis, 1:-1, :])
-    cross = np.empty((*depth.shape, 3))  # dv x du
-    cross[..., 0] = dv[1] * du[2] - dv[2] * du[1]
-    cross[..., 1] = dv[2] * du[0] - dv[0] * du[2]
-    cross[..., 2] = dv[0] * du[1] - dv[1] * du[0]
-    normals = normalised(cross)
+    along_row = [c[1:-1, 2:] - c[1:-1, :-2] for c in (x, y, -depth)]
+    down_column = [c[2:, 1:-1] - c[:-2, 1:-1] for c in (x, y, -depth)]
+    normals = np.zeros((*depth.shape, 3))
+    inner = normals[1:-1, 1:-1]  # down_column x along_row, made unit length in place
+    inner[..., 0] = down_column[1] * along_row[2] - down_column[2] * along_row[1]
+    inner[..., 1] = down_column[2] * along_row[0] - down_column[0] * along_row[2]
+    inner[..., 2] = down_column[0] * along_row[1] - down_column[1] * along_row[0]
+    length = np.sqrt(np.einsum("...i,...i->...", inner, inner))
+    degenerate = length <= 1e-9
+    np.divide(inner, length[..., None], out=inner, where=~degenerate[..., None])
+    inner[degenerate] = 0.0
     known = depth > 0
     known[:, 1:-1] &= known[:, 2:] & known[:, :-2]
     known[1:-1, :] &= known[2:, :] & known[:-2, :]

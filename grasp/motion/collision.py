@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
@@ -90,7 +91,6 @@ class CollisionChecker:
             self.geometry.addCollisionPair(pin.CollisionPair(a, b))
         self.pair_names = [(self.geometry.geometryObjects[a].name, self.geometry.geometryObjects[b].name)
                            for a, b in pairs]
-        self.geometry_data = self._margin_data()
         # One query group per moving part; its lever arms bound every pair in it (a self pair's relative motion
         # involves only some of the moving part's joints).
         self.groups, group_levers = [], []
@@ -104,12 +104,14 @@ class CollisionChecker:
         queries do not depend on the clearance): cheaper than building a second checker."""
         other = copy.copy(self)
         other.clearance_m = float(clearance_m)
-        other.geometry_data = other._margin_data()
+        other.__dict__.pop("geometry_data", None)  # its own, at its clearance
         return other
 
-    def _margin_data(self):
+    @cached_property
+    def geometry_data(self):
         """A GeometryData of every pair whose collision requests carry the clearance as security margin (what
-        `is_free` needs; distance queries do not depend on it)."""
+        `is_free` and `pair_distances` need; the groups' distance queries do not), built on first use: many
+        checkers only prove paths."""
         data = pin.GeometryData(self.geometry)
         for request in data.collisionRequests:
             request.security_margin = self.clearance_m
