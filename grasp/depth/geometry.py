@@ -44,27 +44,23 @@ def normals_from_depth(depth_m: np.ndarray, intrinsics: Intrinsics, smooth_px: f
         blur = lambda image: cv2.GaussianBlur(image, (0, 0), smooth_px)  # noqa: E731
         weight = blur(valid)
         depth = np.where(depth > 0, np.divide(blur(depth), weight, out=np.zeros_like(depth), where=weight > 0), 0)
-    # The back-projected points' coordinates as separate images, differenced at the interior pixels only (the
-    # border has no central difference and no normal): three times np.cross's speed on H x W x 3, same sums.
-    x = depth * ((np.arange(intrinsics.width_px) - intrinsics.cx) / intrinsics.fx)[None, :]
-    y = depth * ((intrinsics.cy - np.arange(intrinsics.height_px)) / intrinsics.fy)[:, None]
-    along_row = [c[1:-1, 2:] - c[1:-1, :-2] for c in (x, y, -depth)]
-    down_column = [c[2:, 1:-1] - c[:-2, 1:-1] for c in (x, y, -depth)]
-    normals = np.zeros((*depth.shape, 3))
-    inner = normals[1:-1, 1:-1]  # down_column x along_row, made unit length in place
-    inner[..., 0] = down_column[1] * along_row[2] - down_column[2] * along_row[1]
-    inner[..., 1] = down_column[2] * along_row[0] - down_column[0] * along_row[2]
-    inner[..., 2] = down_column[0] * along_row[1] - down_column[1] * along_row[0]
-    length = np.sqrt(np.einsum("...i,...i->...", inner, inner))
-    degenerate = length <= 1e-9
-    np.divide(inner, length[..., None], out=inner, where=~degenerate[..., None])
-    inner[degenerate] = 0.0
-    known = depth > 0
+    known = depth > 0  # the pixel and its four neighbours have depth
     known[:, 1:-1] &= known[:, 2:] & known[:, :-2]
     known[1:-1, :] &= known[2:, :] & known[:-2, :]
-    known[[0, -1], :] = False
-    known[:, [0, -1]] = False
-    normals[~known] = 0.0
-    flip = normals[..., 2] < 0
-    normals[flip] *= -1.0
+    # The back-projected points' coordinates as separate images, differenced at the interior pixels only (the
+    # border has no central difference and no normal): 1.5x the speed of np.cross on H x W x 3 and a normalisation,
+    # the same numbers to an ulp.
+    x = depth * ((np.arange(intrinsics.width_px) - intrinsics.cx) / intrinsics.fx)[None, :]
+    y = depth * ((intrinsics.cy - np.arange(intrinsics.height_px)) / intrinsics.fy)[:, None]
+    du = [c[1:-1, 2:] - c[1:-1, :-2] for c in (x, y, -depth)]  # along a row
+    dv = [c[2:, 1:-1] - c[:-2, 1:-1] for c in (x, y, -depth)]  # down a column
+    cross = (dv[1] * du[2] - dv[2] * du[1], dv[2] * du[0] - dv[0] * du[2], dv[0] * du[1] - dv[1] * du[0])
+    length = np.sqrt(cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2])
+    length[length <= 1e-9] = np.inf  # no normal: divides to zero
+    unit = [component / length for component in cross]
+    facing_away = unit[2] < 0
+    normals = np.zeros((*depth.shape, 3))
+    for axis, component in enumerate(unit):
+        np.negative(component, out=component, where=facing_away)
+        normals[1:-1, 1:-1, axis] = np.where(known[1:-1, 1:-1], component, 0.0)
     return normals

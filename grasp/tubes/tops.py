@@ -142,9 +142,9 @@ class _Search:
         self.xy = points @ self.basis.T
         self.height = plane.heights(points)
         self.candidates = np.flatnonzero(self.height > options.min_height_m)
-        # Unbalanced trees: built in half the time, queried no slower.
-        self.tree = cKDTree(self.xy, balanced_tree=False)
-        self.candidate_tree = cKDTree(self.xy[self.candidates], balanced_tree=False)
+        # Unbalanced trees without shrunk node boxes: built in a third of the time, queried no slower.
+        self.tree = cKDTree(self.xy, balanced_tree=False, compact_nodes=False)
+        self.candidate_tree = cKDTree(self.xy[self.candidates], balanced_tree=False, compact_nodes=False)
 
     def within(self, centre_xy, radius: float) -> np.ndarray:
         """Indices (ascending) of the points within radius (m, in the support plane) of centre_xy."""
