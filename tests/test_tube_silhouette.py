@@ -11,6 +11,7 @@ from grasp.depth.frames import RgbdFrame
 from grasp.pick.layout import layout_from_world
 from grasp.pick.planning import viewing_pose
 from grasp.tubes.rack import RackPose
+from grasp.tubes.silhouette import _sample
 from grasp.tubes.tops import TubeTopOptions, find_tube_tops
 from sim.cell.render import render_frame
 from sim.cell.world import CAP_TOP_M, draw_world
@@ -78,3 +79,15 @@ def test_a_tube_under_the_camera_has_an_uncertain_height_and_is_not_trusted(view
         for top in silhouettes:
             if top.height_sigma_m > 0.006:
                 assert top.confidence < 0.5
+
+
+def test_sampling_more_points_than_a_remap_map_holds_gives_each_pixel():
+    # cv2.remap's maps must stay under 32767 rows: 40,000 points (a full rack's axes) are laid out in rows.
+    rng = np.random.default_rng(3)
+    image = rng.random((480, 640)).astype(np.float32)
+    pixels = np.column_stack([rng.integers(-20, 660, 40_000), rng.integers(-20, 500, 40_000)]).astype(float)
+    inside = (pixels[:, 0] >= 0) & (pixels[:, 0] < 640) & (pixels[:, 1] >= 0) & (pixels[:, 1] < 480)
+    expected = np.zeros(len(pixels), np.float32)
+    expected[inside] = image[pixels[inside, 1].astype(int), pixels[inside, 0].astype(int)]
+    assert np.array_equal(_sample(image, pixels.reshape(200, 200, 2)), expected.reshape(200, 200))
+    assert _sample(image, np.zeros((0, 7, 2))).shape == (0, 7)
