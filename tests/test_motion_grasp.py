@@ -12,8 +12,8 @@ from grasp.kinematics import URKinematics
 from grasp.kinematics.cartesian_line import line_deviation_m
 from grasp.motion.cell import cell_checker
 from grasp.motion.collision import ADVANCE_SLACK_M
-from grasp.motion.grasp_motion import (GraspOptions, blocked_grasps, grasp_pose, gripper_blocked, plan_grasp, raised,
-                                       tool_down)
+from grasp.motion.grasp_motion import (GraspOptions, blocked_grasps, grasp_pose, grippers_blocked, plan_grasp,
+                                       raised, tool_down)
 from grasp.motion.planner import MotionPlan, smooth_path
 from grasp.motion.spline import CHORD_LENGTH, JointSpline
 from grasp.motion.pose_planning import free_goals, make_planner
@@ -152,7 +152,7 @@ def test_a_line_with_a_waypoint_inside_the_proofs_slack_is_refused_at_once(cell,
 
 
 def test_the_open_gripper_screen_agrees_with_coal_on_every_pair(cell):
-    """gripper_blocked (the upright boxes against the upright tubes from above, the rest through coal) against
+    """grippers_blocked (the upright boxes against the upright tubes from above, the rest through coal) against
     coal on every gripper part and scene shape: the same verdict at 400 random tool-down poses over the rack, and
     the reported pair's distance is coal's wherever that pair is apart."""
     import coal
@@ -172,7 +172,7 @@ def test_the_open_gripper_screen_agrees_with_coal_on_every_pair(cell):
                                 coal.DistanceRequest(), coal.DistanceResult()), p.name, s.name)
                  for p in parts for s in scene.environment()]
         nearest = min(pairs)
-        found = gripper_blocked(scene, T_tcp, margin)
+        found = grippers_blocked(scene, [T_tcp], margin)[0]
         assert (found is not None) == (nearest[0] < margin), (found, nearest)
         blocked_count += found is not None
         reported = {(a, b): d for d, a, b in pairs}[found[1:]] if found is not None else None

@@ -91,17 +91,11 @@ def tool_down(yaw_rad: float = 0.0) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_BASE_TOOL_DOWN
 
 
-def gripper_blocked(scene: Scene, T_base_tcp, margin_m: float | None = None) -> tuple[float, str, str] | None:
-    """(distance m, gripper part, scene shape) of a pair nearer than margin_m (default: the scene's clearance) when
-    the open gripper with its TCP at T_base_tcp comes that close to the scene, else None: the nearest such pair of
-    an upright part and a tube at its height when there is one (decided from above, `_upright_near_tubes`), else
-    the nearest pair through coal."""
-    return grippers_blocked(scene, [T_base_tcp], margin_m)[0]
-
-
 def grippers_blocked(scene: Scene, poses, margin_m: float | None = None) -> list:
-    """gripper_blocked at each of several TCP poses (4x4, base frame); the upright pairs of all of them are
-    decided in one computation."""
+    """Per TCP pose (4x4, base frame) of the open gripper, (distance m, gripper part, scene shape) of a pair nearer
+    than margin_m (default: the scene's clearance), else None: the nearest such pair of an upright part and a tube
+    at its height when there is one (decided from above, `_upright_near_tubes`, for all the poses in one
+    computation), else the nearest pair through coal."""
     margin_m = scene.clearance_m if margin_m is None else margin_m
     T_tcp_flange = invert(scene.gripper.T_flange_tcp())
     gripper = scene.gripper.parts()
