@@ -11,6 +11,8 @@ import numpy as np
 
 from grasp.depth.camera import Intrinsics
 
+MIN_LENGTH = 1e-9  # a vector no longer than this has no direction: its unit vector is zero
+
 
 def pixel_rays(intrinsics: Intrinsics) -> np.ndarray:
     """H x W x 3 rays (x right, y up, z toward camera) with P = depth * ray; dimensionless."""
@@ -30,7 +32,7 @@ def normalised(vectors: np.ndarray) -> np.ndarray:
     if unknown.any():
         vectors[unknown] = 0.0
     length = np.sqrt(np.einsum("...i,...i->...", vectors, vectors))[..., None]  # 2.5x np.linalg.norm's speed
-    return np.divide(vectors, length, out=np.zeros_like(vectors), where=length > 1e-9)
+    return np.divide(vectors, length, out=np.zeros_like(vectors), where=length > MIN_LENGTH)
 
 
 def normals_from_depth(depth_m: np.ndarray, intrinsics: Intrinsics, smooth_px: float = 1.5) -> np.ndarray:
@@ -56,7 +58,7 @@ def normals_from_depth(depth_m: np.ndarray, intrinsics: Intrinsics, smooth_px: f
     dv = [c[2:, 1:-1] - c[:-2, 1:-1] for c in (x, y, -depth)]  # down a column
     cross = (dv[1] * du[2] - dv[2] * du[1], dv[2] * du[0] - dv[0] * du[2], dv[0] * du[1] - dv[1] * du[0])
     length = np.sqrt(cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2])
-    length[length <= 1e-9] = np.inf  # no normal: divides to zero
+    length[length <= MIN_LENGTH] = np.inf  # no normal: divides to zero
     unit = [component / length for component in cross]
     facing_away = unit[2] < 0
     normals = np.zeros((*depth.shape, 3))
