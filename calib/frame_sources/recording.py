@@ -11,6 +11,7 @@ depth unit), intrinsics and timestamps.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from datetime import timedelta
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +38,13 @@ def open_recording(path: str, **_options) -> RealSenseSource:
     pipeline = rs.pipeline()
     try:
         profile = pipeline.start(config)
-        profile.get_device().as_playback().set_real_time(False)
+        playback = profile.get_device().as_playback()
+        # Playback starts in real time: a frame read late before the switch is dropped (1 run in 12 lost the first
+        # frame), so it is paused, switched, and wound back to the start.
+        playback.pause()
+        playback.set_real_time(False)
+        playback.seek(timedelta(0))
+        playback.resume()
         return RealSenseSource(spec, pipeline, profile, playback=True)
     except RuntimeError as error:
         raise InputError(f"camera {spec}: cannot play the recording with colour and depth: {error}") from None
