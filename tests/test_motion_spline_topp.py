@@ -85,3 +85,16 @@ def test_slowing_down_scales_time():
     q, qd, qdd = trajectory.state(t)
     q2, qd2, qdd2 = slow.state(2 * t)
     assert np.allclose(q, q2) and np.allclose(qd, 2 * qd2) and np.allclose(qdd, 4 * qdd2)
+
+
+@pytest.mark.parametrize("count", [3, 5, 9])
+def test_evenly_spaced_waypoints_on_a_line_take_the_straight_line_time(count):
+    # Their knots fall within rounding of uniform grid points; kept apart, such a pair once slowed a 1.4 s motion
+    # to hours.
+    limits = MotionLimits.for_robot("ur5e", velocity=0.6, acceleration=1.5)
+    q0 = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+    goal = q0 + [0.6, -0.2, 0.2, 0.0, 0.0, 0.0]
+    straight = time_optimal(JointSpline(np.array([q0, goal])), limits).duration
+    along = time_optimal(JointSpline(np.linspace(q0, goal, count)), limits).duration
+    assert straight == pytest.approx(stop_and_go_duration([q0, goal], limits), rel=1e-3)  # 1.4 s trapezoid
+    assert along == pytest.approx(straight, rel=1e-6)

@@ -147,11 +147,19 @@ def _constraints(velocity: bytes, acceleration: bytes) -> tuple:
                 np.column_stack([-a, a]), discretization_scheme=toppra.constraint.DiscretizationType.Interpolation))
 
 
+KNOT_MERGE_FRACTION = 1e-9  # of the path's length: closer than this to a knot, a uniform grid point is the knot
+
+
 def time_optimal(spline: JointSpline, limits: MotionLimits, grid_count: int = 100) -> Trajectory:
     """The fastest rest-to-rest trajectory along the spline within the joint limits (see the module doc), on
     `grid_count` uniform intervals plus the spline's knots."""
-    # Grid points include the spline's knots, where its second derivative has a kink.
-    grid = np.union1d(np.linspace(spline.start, spline.end, grid_count + 1), spline.parameters)
+    # Grid points include the spline's knots, where its second derivative has a kink; a uniform point within
+    # rounding of a knot is dropped (kept, the pair would be a near-empty interval whose path acceleration, and so
+    # the slow-down of the whole trajectory, is unbounded: three evenly spaced waypoints took hours).
+    uniform = np.linspace(spline.start, spline.end, grid_count + 1)
+    tolerance = KNOT_MERGE_FRACTION * (spline.end - spline.start)
+    near_knot = np.abs(uniform[:, None] - np.asarray(spline.parameters)[None, :]).min(axis=1) <= tolerance
+    grid = np.union1d(uniform[~near_knot], spline.parameters)
     instance = toppra.algorithm.TOPPRA(list(_constraints(limits.velocity.tobytes(), limits.acceleration.tobytes())),
                                        _TopprPath(spline), gridpoints=grid, solver_wrapper="seidel")
     instance.compute_parameterization(0.0, 0.0)
