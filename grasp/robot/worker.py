@@ -27,6 +27,10 @@ PROGRAM_STOP_GRACE_S = 0.1
 STREAM_GRACE_S = 0.1  # after the stream timeout, a package arriving within this was late, not stalled
 SAMPLE_SLACK_S = 0.005  # a gap between samples beyond this is time this process was not running
 AT_REST_RAD_S, AT_REST_WAIT_S = 1e-3, 0.2  # after a move: the receive stream shows every joint slower than this
+# What boost.asio says (through ur_rtde's RuntimeError) when a command's socket closed under it: the connection
+# dropped, and ur_rtde may already have reconnected by itself (its new socket cancels the old one's operations).
+TRANSPORT_ERRORS = ("operation canceled", "operation aborted", "broken pipe", "connection reset", "end of file",
+                    "bad file descriptor", "transport endpoint is not connected")
 
 
 @contextmanager
@@ -168,6 +172,23 @@ class Monitor:
         """Stop sampling."""
         self.stopping.set()
         self.thread.join(timeout=1.0)
+
+    def classify(self, exc: RuntimeError) -> Fault:
+        """The fault behind a ur_rtde call that raised: a fault the monitor sees at the same time; a command
+        cancelled by a closed socket (TRANSPORT_ERRORS), or raised while the connection is found closed within
+        PROGRAM_STOP_GRACE_S, is a lost connection even when ur_rtde has reconnected since; otherwise a command
+        failure. A lost connection is recorded as this link's fault, like one the monitor found."""
+        fault = self.sample()
+        if fault is not None:
+            return fault
+        message = str(exc)
+        if any(text in message.lower() for text in TRANSPORT_ERRORS) or self._drops_within(PROGRAM_STOP_GRACE_S):
+            with self.lock:
+                self.fault = self.fault or Fault(
+                    "ConnectionLost", f"a command was cancelled by the dropped connection ({message}); ur_rtde "
+                    "may have reconnected by itself, but this link is not trusted again")
+                return self.fault
+        return Fault("CommandFailed", message)
 
 
 class RobotSession:
@@ -361,10 +382,9 @@ def serve(connection, host: str, stream_timeout_s: float) -> None:
             break
         try:
             reply = {"ok": True, "result": operations[request["op"]](**request.get("args", {}))}
-        except Fault as fault:
+        except (Fault, RuntimeError) as exc:  # ur_rtde raises RuntimeError; classify() names the fault behind it
+            fault = exc if isinstance(exc, Fault) else session.monitor.classify(exc)
             reply = {"ok": False, "kind": fault.kind, "message": str(fault), "detected_after_s": fault.detected_after_s}
-        except RuntimeError as exc:
-            reply = {"ok": False, "kind": "CommandFailed", "message": str(exc)}
         try:
             connection.send(reply)
         except (BrokenPipeError, ConnectionResetError):  # the parent is gone: nobody is left to answer
