@@ -5,7 +5,9 @@ actuators with the gripper's force limit, and the arm's links as the motion plan
 Model, all SI: the table is the plane z = 0; a rack is a floor plate plus one wall bar per row and column boundary,
 leaving its square holes as pockets; a tube is a cylinder (plus its cap) of its glass-and-liquid mass; each finger
 slides along the hand's y axis (joint value = half the gap between the finger pads) and pushes with at most the
-force limit. Contact (tuned for < 0.5 mm fingertip penetration and < 0.5 mm slip of a held tube over a lift, see
+force limit, and a joint equality keeps the two symmetric about the hand, as the PGI's one motor drives both
+(independent fingers could shift together sideways, and a tube gripped off its axis would not be centred).
+Contact (tuned for < 0.5 mm fingertip penetration and < 0.5 mm slip of a held tube over a lift, see
 tests/test_sim_physics.py): 1 ms implicit-fast steps, resting tubes asleep (MuJoCo's island sleeping: a step of
 the full rack costs about 15 us instead of 240 us), elliptic friction cones with impratio 10, stiff solref and
 solimp close to 1 so that the constraint stays hard, and a small margin (with an equal gap, so that a contact only
@@ -139,7 +141,8 @@ def cell_mjcf(world: World, dh: DHParameters, gripper: GripperModel) -> str:
   </worldbody>
   <contact><exclude body1="finger_left" body2="finger_right"/><exclude body1="hand" body2="link5"/>
     <exclude body1="hand" body2="link4"/></contact>
-  <equality><weld body1="hand" body2="hand_target" solref="{SOLREF}"/></equality>
+  <equality><weld body1="hand" body2="hand_target" solref="{SOLREF}"/>
+    <joint joint1="left" joint2="right" solref="{SOLREF}"/></equality>
   <actuator>{"".join(actuators)}</actuator>
 </mujoco>"""
 
