@@ -18,7 +18,7 @@ from grasp.pick.mapping import calibration_covariance, tops_in_base
 from grasp.pick.planning import UNSEEN_TUBES_HEIGHT_M, pick_scene
 from grasp.pick.perception import Perception
 from grasp.pick.record import append_record
-from grasp.pick.trials import classify, pending_picks, run_trials, wilson_interval
+from grasp.pick.trials import classify, outcome_changes, pending_picks, run_trials, wilson_interval
 from grasp.pick.view_merge import merge_views
 from grasp.tubes.tops import TubeTop
 
@@ -132,6 +132,15 @@ def test_resumed_trials_skip_the_logged_picks_and_report_the_whole_log(tmp_path)
     by_method = {s["method"]: s for s in summaries}
     assert (by_method["raw"]["trials"], by_method["raw"]["successes"]) == (2, 2)  # seed 9 is outside the request
     assert (by_method["fdc"]["trials"], by_method["fdc"]["failures"]) == (2, {"collision": 1})
+
+
+def test_two_runs_are_compared_pick_by_pick(tmp_path):
+    runs = {"a": ((1, "oracle", "success"), (2, "oracle", "slipped"), (3, "oracle", "success")),
+            "b": ((1, "oracle", "success"), (2, "oracle", "success"), (4, "oracle", "collision"))}
+    for name, picks in runs.items():
+        for seed, method, outcome in picks:
+            append_record(tmp_path / name, {"seed": seed, "method": method, "outcome": outcome})
+    assert outcome_changes(tmp_path / "a", tmp_path / "b") == (2, [(2, "oracle", "slipped", "success")])
 
 
 def test_wilson_interval_brackets_the_rate():

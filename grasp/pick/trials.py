@@ -5,7 +5,9 @@ mount), calibrates that mount with the project's own pipeline (grasp.pick.trial_
 one pick per method, each on the same freshly reset world (the learned cues' picks see path-traced colour frames,
 as they were trained on) (each outcome is appended to outcomes.jsonl at once, so
 an interrupted run keeps what it measured; `summaries_from_outcomes` rebuilds the table, and a resumed run skips the
-(seed, method) picks the log already holds and reports the whole log). The world's truth decides:
+(seed, method) picks the log already holds and reports the whole log). Each outcome carries the machine the cell's
+physics ran on (CPU, vector extensions, MuJoCo, numpy and BLAS builds: sim.cell.machine) and the physics cycles
+that fell behind the wall clock during the pick; `outcome_changes` compares two runs pick by pick. The world's truth decides:
 - success: the pick reported the tube placed and the world has it standing (tilt < MAX_STANDING_TILT_RAD) in a
   destination slot;
 - otherwise, the first that applies: not_detected (no trustworthy top), fault (robot or device fault),
@@ -186,6 +188,7 @@ def run_trials(host: str, count: int, seed: int, methods: list[str], camera_yaml
     if plan:
         with start_cell_process(host, seed=seed, rt_priority=EMULATOR_RT_PRIORITY) as cell, \
                 WorldClient(cell.host, timeout_s=30.0) as world:
+            machine = world.machine()
             for trial, trial_seed, names in plan:
                 world.reset(trial_seed)
                 mount = np.asarray(world.world()["T_ee_cam_true"])
@@ -199,7 +202,7 @@ def run_trials(host: str, count: int, seed: int, methods: list[str], camera_yaml
                                           log_path=out_dir / "trials.jsonl", png_dir=out_dir / "png" / name,
                                           place=(0, 0), connect_timeout_s=30.0,
                                           photoreal_spp=LEARNED_SPP if name == "learned" else 0)
-                    before = world.tubes()
+                    before, late_before = world.tubes(), world.physics()["late_cycles"]
                     session = open_session(request)
                     try:
                         record = pick_once(session)
@@ -208,7 +211,8 @@ def run_trials(host: str, count: int, seed: int, methods: list[str], camera_yaml
                     outcome = classify(record, before, world.tubes())
                     results[name].add(outcome, record)
                     append_record(outcomes_log, {"trial": trial, "seed": trial_seed, "method": name,
-                                                 "outcome": outcome, "record": record})
+                                                 "outcome": outcome, "record": record, "machine": machine,
+                                                 "late_physics_cycles": world.physics()["late_cycles"] - late_before})
                     if on_pick is not None:
                         on_pick(trial, name, outcome, record)
     if resume:
@@ -225,3 +229,13 @@ def summaries_from_outcomes(path, methods=None, seeds=None) -> list[dict]:
             results.setdefault(entry["method"], MethodResult(entry["method"])).add(entry["outcome"], entry["record"])
     order = [m for m in PICK_METHODS if m in results]
     return [results[m].summary() for m in order]
+
+
+def outcome_changes(log_a, log_b) -> tuple[int, list[tuple[int, str, str, str]]]:
+    """Compare two outcomes logs pick by pick (matched by cell seed and method): the number of picks both hold,
+    and those whose outcome differs as (seed, method, outcome in a, outcome in b)."""
+    first = {(e["seed"], e["method"]): e["outcome"] for e in read_records(log_a)}
+    second = {(e["seed"], e["method"]): e["outcome"] for e in read_records(log_b)}
+    shared = sorted(set(first) & set(second))
+    return len(shared), [(seed, method, first[seed, method], second[seed, method]) for seed, method in shared
+                         if first[seed, method] != second[seed, method]]

@@ -41,6 +41,10 @@ class WorldClient(JsonLineClient):
         """How the physics keeps up with the wall clock: simulated_s, wall_s, late_cycles, bodies_awake."""
         return self.request({"query": "physics"})["physics"]
 
+    def machine(self) -> dict:
+        """The machine the cell's physics runs on (sim.cell.machine.machine_facts of the cell process)."""
+        return self.request({"query": "machine"})["machine"]
+
     def wait_held(self, tube_id: str | None, timeout_s: float = 2.0) -> bool:
         """Poll (bounded) until the held tube is tube_id (None: nothing held); True when it happened."""
         deadline = time.monotonic() + timeout_s

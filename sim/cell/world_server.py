@@ -1,5 +1,5 @@
-"""The world's JSON-lines control port: the world's description, the true tube poses, the held tube, reset, and
-the ground truth of the camera's last frame (requests in docs/sim-cell.md)."""
+"""The world's JSON-lines control port: the world's description, the true tube poses, the held tube, the physics'
+timing and machine, reset, and the ground truth of the camera's last frame (requests in docs/sim-cell.md)."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import socket
 from calib.boards import DEFAULT_BOARD_FILE
 from calib.transforms import nested_list
 from grasp.motion.robot_geometry import GripperModel
+from sim.cell.machine import machine_facts
 from sim.cell.wire import array_to_text
 from sim.ur_emulator.launch import REPO_ROOT
 from sim.ur_emulator.tcp_server import TcpServer, TcpService, serve_json_lines
@@ -46,6 +47,8 @@ class WorldServer(TcpService):
             return {"ok": True, "held": self.state.held()}
         if query == "physics":
             return {"ok": True, "physics": self.state.timing()}
+        if query == "machine":
+            return {"ok": True, "machine": machine_facts()}
         if query == "truth":
             last = self.camera.last
             if last is None:
