@@ -4,7 +4,10 @@ The parent sends requests over a pipe and waits with a deadline; this process an
 thread samples the receive interface every millisecond and records the first fault (protective or emergency
 stop, lost connection, stopped program, stalled stream); moves and streams check it every cycle, stop sending
 at once and answer with the fault. ur_rtde's own reconnect-and-reupload after a dropped connection is never
-relied on: after a fault the link is dead and the parent reconnects.
+relied on: after a fault the link is dead and the parent reconnects. ur_rtde reconnects by itself inside a call
+(and then re-sends it) and in its receive threads, after which isConnected() is true again; so a connection
+counts as lost when a socket this process opened has closed, and a lost connection found while the caller may be
+inside such a call ends this process (see serve).
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ SAMPLE_SLACK_S = 0.005  # a gap between samples beyond this is time this process
 AT_REST_RAD_S, AT_REST_WAIT_S = 1e-3, 0.2  # after a move: the receive stream shows every joint slower than this
 # What boost.asio says (through ur_rtde's RuntimeError) when a command's socket closed under it: the connection
 # dropped, and ur_rtde may already have reconnected by itself (its new socket cancels the old one's operations).
+LOST_EXIT_CODE = 3  # the worker ended itself on a lost connection (see serve)
+SOCKET_CHECK_S = 0.01  # how often the monitor checks that the link's own sockets are still open
 TRANSPORT_ERRORS = ("operation canceled", "operation aborted", "broken pipe", "connection reset", "end of file",
                     "bad file descriptor", "transport endpoint is not connected")
 
@@ -50,6 +55,23 @@ def realtime_priority(priority: int):
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
+def socket_inodes() -> frozenset:
+    """The sockets this process holds open ('socket:[inode]' names; empty where /proc is absent)."""
+    found = set()
+    try:
+        with os.scandir("/proc/self/fd") as entries:
+            for entry in entries:
+                try:
+                    target = os.readlink(entry.path)
+                except OSError:  # closed since the listing
+                    continue
+                if target.startswith("socket:"):
+                    found.add(target)
+    except OSError:
+        return frozenset()
+    return frozenset(found)
+
+
 class Fault(Exception):
     """A fault seen by the worker: the error class name for the parent, a message, and the detection delay."""
 
@@ -69,11 +91,13 @@ class Monitor:
     fault), and only continued silence is StreamDelayed (so a real stall is reported after timeout + grace).
     """
 
-    def __init__(self, receive, control, stream_timeout_s: float):
+    def __init__(self, receive, control, stream_timeout_s: float, on_lost=None):
         self.receive, self.control, self.stream_timeout_s = receive, control, stream_timeout_s
+        self.on_lost = on_lost
         self.fault: Fault | None = None
         self.last_timestamp = receive.getTimestamp()
-        self.last_change = self.last_sample = time.perf_counter()
+        self.last_change = self.last_sample = self.last_socket_check = time.perf_counter()
+        self.sockets = socket_inodes()  # the link's connections, as ur_rtde opened them
         self.unscheduled_s = 0.0  # within the current silence: time this process was not running
         self.late_streams = 0
         self.stopping = threading.Event()
@@ -84,15 +108,34 @@ class Monitor:
         self.thread.start()
 
     def _run(self) -> None:
-        while not self.stopping.wait(0.001):
-            if not self.sampling.wait(0.05):
-                continue
-            if self.sample() is not None:
+        while not self.stopping.is_set():
+            if self.sampling.is_set():
+                fault = self.sample()
+                self.stopping.wait(0.001)
+            else:  # the caller samples; between its samples it may be inside a ur_rtde call for a long time
+                now = time.perf_counter()
+                fault = self._record(self._lost_connection()) if self._replaced(now) else None
+                self.stopping.wait(SOCKET_CHECK_S)
+            if fault is not None:
+                if fault.kind == "ConnectionLost" and self.on_lost is not None:
+                    self.on_lost(fault)
                 return
+
+    def _lost_connection(self) -> Fault:
+        return Fault("ConnectionLost", "the RTDE connection to the controller closed and ur_rtde reconnected by "
+                     "itself; this link is not trusted again")
+
+    def _record(self, fault: Fault) -> Fault:
+        """Record a fault unless one was recorded first; returns the recorded one."""
+        with self.lock:
+            self.fault = self.fault or fault
+            return self.fault
 
     @contextmanager
     def by_caller(self):
-        """Inside the block the caller samples every cycle itself and the thread stays idle (no GIL contention)."""
+        """Inside the block the caller samples every cycle itself; the thread only checks, every SOCKET_CHECK_S,
+        that the link's sockets are the ones it opened (a cheap look at /proc, no ur_rtde call, so little GIL
+        contention with the caller)."""
         self.sampling.clear()
         try:
             yield
@@ -108,6 +151,15 @@ class Monitor:
 
     def _connected(self) -> bool:
         return self.receive.isConnected() and self.control.isConnected()
+
+    def _replaced(self, now: float) -> bool:
+        """True when one of the sockets open at the start has closed (checked every SOCKET_CHECK_S): ur_rtde
+        reconnects by itself after a dropped link, and once it has, isConnected() is true again although the
+        script and the stream this link started are gone."""
+        if now - self.last_socket_check < SOCKET_CHECK_S:
+            return False
+        self.last_socket_check = now
+        return not self.sockets <= socket_inodes()
 
     def _drops_within(self, seconds: float, stream_resumed=lambda: False) -> bool | None:
         """True when the connection turns out closed within `seconds`: after a dropped link the stream stops,
@@ -128,6 +180,8 @@ class Monitor:
         lost = Fault("ConnectionLost", "the RTDE connection to the controller closed")
         if not self._connected():
             return lost
+        if self._replaced(now):
+            return self._lost_connection()
         bits = r.getSafetyStatusBits()
         if bits & (1 << EMERGENCY_BIT):
             return Fault("EmergencyStop", "the controller reports an emergency stop")
@@ -183,18 +237,16 @@ class Monitor:
             return fault
         message = str(exc)
         if any(text in message.lower() for text in TRANSPORT_ERRORS) or self._drops_within(PROGRAM_STOP_GRACE_S):
-            with self.lock:
-                self.fault = self.fault or Fault(
-                    "ConnectionLost", f"a command was cancelled by the dropped connection ({message}); ur_rtde "
-                    "may have reconnected by itself, but this link is not trusted again")
-                return self.fault
+            return self._record(Fault("ConnectionLost", f"a command was cancelled by the dropped connection "
+                                      f"({message}); ur_rtde may have reconnected by itself, but this link is not "
+                                      "trusted again"))
         return Fault("CommandFailed", message)
 
 
 class RobotSession:
     """The ur_rtde interfaces of one connection and the operations the parent may request."""
 
-    def __init__(self, host: str, stream_timeout_s: float):
+    def __init__(self, host: str, stream_timeout_s: float, on_lost=None):
         import rtde_control
         import rtde_receive
 
@@ -203,7 +255,7 @@ class RobotSession:
         self.control = rtde_control.RTDEControlInterface(host)
         self.io = None
         self.tcp_offset = self.control.getTCPOffset()
-        self.monitor = Monitor(self.receive, self.control, stream_timeout_s)
+        self.monitor = Monitor(self.receive, self.control, stream_timeout_s, on_lost)
 
     def _checked(self, ok: bool, what: str):
         self.monitor.raise_if_faulted()
@@ -357,16 +409,37 @@ class RobotSession:
                 interface.disconnect()
 
 
+def _fault_reply(fault: Fault) -> dict:
+    return {"ok": False, "kind": fault.kind, "message": str(fault), "detected_after_s": fault.detected_after_s}
+
+
 def serve(connection, host: str, stream_timeout_s: float) -> None:
-    """Worker main: say it runs, connect, then answer requests until `close` or the pipe ends."""
+    """Worker main: say it runs, connect, then answer requests until `close` or the pipe ends.
+
+    When the monitor's thread finds the connection lost, the main thread may be inside a ur_rtde call that
+    ur_rtde retries on a connection it opens by itself (and would move the arm again): the monitor then answers
+    with the fault and ends this process, which closes every socket, so that nothing more reaches the controller.
+    """
     sys.setswitchinterval(0.0005)
-    connection.send({"alive": True})  # the parent's handshake deadline starts here, not at the process spawn
+    sending = threading.Lock()
+
+    def send(message: dict) -> None:
+        with sending:
+            connection.send(message)
+
+    def end_on_lost(fault: Fault) -> None:
+        try:
+            send(_fault_reply(fault))
+        finally:
+            os._exit(LOST_EXIT_CODE)
+
+    send({"alive": True})  # the parent's handshake deadline starts here, not at the process spawn
     try:
-        session = RobotSession(host, stream_timeout_s)
+        session = RobotSession(host, stream_timeout_s, end_on_lost)
     except Exception as exc:  # ur_rtde raises RuntimeError with its own message
-        connection.send({"ok": False, "kind": "ConnectFailed", "message": f"ur_rtde could not connect: {exc}"})
+        send({"ok": False, "kind": "ConnectFailed", "message": f"ur_rtde could not connect: {exc}"})
         return
-    connection.send({"ok": True, "result": {}})
+    send({"ok": True, "result": {}})
     operations = {"state": session.state, "move_j": session.move_j, "move_l": session.move_l,
                   "move_j_blocking": session.move_j_blocking, "servo_stream": session.servo_stream,
                   "stop": session.stop, "io_call": session.io_call, "set_tcp": session.set_tcp,
@@ -378,14 +451,13 @@ def serve(connection, host: str, stream_timeout_s: float) -> None:
             break
         if request["op"] == "close":
             session.close()
-            connection.send({"ok": True, "result": {}})
+            send({"ok": True, "result": {}})
             break
         try:
             reply = {"ok": True, "result": operations[request["op"]](**request.get("args", {}))}
         except (Fault, RuntimeError) as exc:  # ur_rtde raises RuntimeError; classify() names the fault behind it
-            fault = exc if isinstance(exc, Fault) else session.monitor.classify(exc)
-            reply = {"ok": False, "kind": fault.kind, "message": str(fault), "detected_after_s": fault.detected_after_s}
+            reply = _fault_reply(exc if isinstance(exc, Fault) else session.monitor.classify(exc))
         try:
-            connection.send(reply)
+            send(reply)
         except (BrokenPipeError, ConnectionResetError):  # the parent is gone: nobody is left to answer
             break
