@@ -49,29 +49,28 @@ def interfaces():
         emulator.stop()
 
 
-def test_a_command_cancelled_by_its_socket_is_a_lost_connection(interfaces):
+@pytest.fixture
+def monitor(interfaces):
+    """The worker's Monitor over the connected interfaces."""
     _, receive, control = interfaces
-    monitor = Monitor(receive, control, stream_timeout_s=0.5)
-    try:
-        for text in ("Operation canceled", "write: Broken pipe", "read: End of file"):
-            assert any(known in text.lower() for known in TRANSPORT_ERRORS)
-            fault = monitor.classify(RuntimeError(text))
-            assert fault.kind == "ConnectionLost", (text, str(fault))
-        assert "Operation canceled" in str(fault) or "End of file" in str(fault)
-        assert monitor.sample() is not None and monitor.sample().kind == "ConnectionLost"  # the link is not trusted
-    finally:
-        monitor.stop()
+    watching = Monitor(receive, control, stream_timeout_s=0.5)
+    yield watching
+    watching.stop()
 
 
-def test_a_refused_command_on_a_live_link_stays_a_command_failure(interfaces):
-    _, receive, control = interfaces
-    monitor = Monitor(receive, control, stream_timeout_s=0.5)
-    try:
-        fault = monitor.classify(RuntimeError("setTcp: the controller refused the offset"))
-        assert fault.kind == "CommandFailed"
-        assert monitor.sample() is None  # nothing recorded: the link stays usable
-    finally:
-        monitor.stop()
+def test_a_command_cancelled_by_its_socket_is_a_lost_connection(monitor):
+    for text in ("Operation canceled", "write: Broken pipe", "read: End of file"):
+        assert any(known in text.lower() for known in TRANSPORT_ERRORS)
+        fault = monitor.classify(RuntimeError(text))
+        assert fault.kind == "ConnectionLost", (text, str(fault))
+        assert "Operation canceled" in str(fault)  # the first one stays the recorded fault
+    assert monitor.sample() is not None and monitor.sample().kind == "ConnectionLost"  # the link is not trusted
+
+
+def test_a_refused_command_on_a_live_link_stays_a_command_failure(monitor):
+    fault = monitor.classify(RuntimeError("setTcp: the controller refused the offset"))
+    assert fault.kind == "CommandFailed"
+    assert monitor.sample() is None  # nothing recorded: the link stays usable
 
 
 def _plan_of(q_start, q_goal) -> MotionPlan:
