@@ -30,10 +30,10 @@ PROGRAM_STOP_GRACE_S = 0.1
 STREAM_GRACE_S = 0.1  # after the stream timeout, a package arriving within this was late, not stalled
 SAMPLE_SLACK_S = 0.005  # a gap between samples beyond this is time this process was not running
 AT_REST_RAD_S, AT_REST_WAIT_S = 1e-3, 0.2  # after a move: the receive stream shows every joint slower than this
-# What boost.asio says (through ur_rtde's RuntimeError) when a command's socket closed under it: the connection
-# dropped, and ur_rtde may already have reconnected by itself (its new socket cancels the old one's operations).
 LOST_EXIT_CODE = 3  # the worker ended itself on a lost connection (see serve)
 SOCKET_CHECK_S = 0.01  # how often the monitor checks that the link's own sockets are still open
+# What boost.asio says (through ur_rtde's RuntimeError) when a command's socket closed under it: the connection
+# dropped, and ur_rtde may already have reconnected by itself (its new socket cancels the old one's operations).
 TRANSPORT_ERRORS = ("operation canceled", "operation aborted", "broken pipe", "connection reset", "end of file",
                     "bad file descriptor", "transport endpoint is not connected")
 
