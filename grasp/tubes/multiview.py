@@ -1,0 +1,326 @@
+"""A glass tube's top from several calibrated views: one robust least-squares problem per hole of the rack.
+
+A view is a capture with its camera pose through the calibrated chain, T_base_cam = T_base_ee @ T_ee_cam, and the
+uncertainty of both factors: the hand-eye's 1-sigma (shared by every view through the same T_ee_cam) and the
+robot's repeatability (each view its own). What a view shows of a tube in one hole is a TubeSighting: points on
+the silhouette's two side edges (each labelled left or right of the axis as the image shows it), points on the
+rim's ellipse, and top-centre points from depth where depth is trustworthy, each with its 1-sigma.
+
+The tube is a cylinder: top centre (base frame, m), axis tilt (tan of the lean along base x and y), radius (m),
+its foot on the hole's floor and inside the hole. Residuals, each divided by its 1-sigma:
+- a side-edge point's signed distance (px) to the projection of that side's limb (the generator of the cylinder
+  that the camera sees as its outline);
+- a rim point's distance (m) from the top centre, in the top plane where its ray meets it, minus the radius,
+  turned into pixels at the point's depth;
+- a depth point's 3-D offset from the top centre;
+- the foot's distance outside the hole (a hinge, 0 inside).
+A Cauchy loss bounds every residual's pull: a view in which a neighbour hides the tube, or whose edges are weak,
+gets a small weight by its own residuals, and its weight is reported, never silently dropped.
+
+The covariance of (top centre, tilt, radius) is the fit's (from its Jacobian) plus the pose uncertainty carried
+through the fit, both scaled by the a-posteriori variance factor when the views disagree more than their sigmas
+say: so a weak calibration (a large 1-sigma) or a stale one (views that disagree) shows as a larger sigma. `predicted_covariance` gives what a
+further view would leave, for choosing the next one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from calib.transforms import from_ur_pose, invert
+from grasp.depth.camera import Intrinsics
+
+CAUCHY_SCALE = 2.5  # residuals are in sigmas: beyond about 2.5 sigmas a residual's pull is cut down
+POSE_STEP = (1e-6, 1e-6)  # finite-difference steps of a pose perturbation: translation (m), rotation (rad)
+PARAMETERS = ("top_x_m", "top_y_m", "top_z_m", "tilt_x", "tilt_y", "radius_m")
+
+
+@dataclass(frozen=True)
+class View:
+    """One capture: a name, the intrinsics of its undistorted image, the flange pose at the capture time
+    (T_base_ee, from the joint state) and the hand-eye T_ee_cam, with their 1-sigmas: the hand-eye's translation
+    (m) and rotation (rad), shared by every view through the same T_ee_cam, and the robot's repeatability (m, rad),
+    each view its own. `frame` is the capture itself (an RgbdFrame) when there is one."""
+
+    name: str
+    intrinsics: Intrinsics
+    T_base_ee: np.ndarray
+    T_ee_cam: np.ndarray
+    handeye_sigma_m: float = 0.0
+    handeye_sigma_rad: float = 0.0
+    robot_sigma_m: float = 0.0
+    robot_sigma_rad: float = 0.0
+    frame: object = None
+
+    @property
+    def T_base_cam(self) -> np.ndarray:
+        """The camera's pose in the base frame (4x4)."""
+        return np.asarray(self.T_base_ee) @ np.asarray(self.T_ee_cam)
+
+
+@dataclass(frozen=True)
+class TubeSighting:
+    """What one view shows of the tube in one hole: side-edge points (n, 2 px) with their sides (n,: +1 right,
+    -1 left of the axis, looking along the image's +u), rim points (m, 2 px), top-centre points from depth (k, 3;
+    base frame, m), and the 1-sigma of each kind (px, px, m)."""
+
+    view: str
+    edge_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    edge_side: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    rim_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    top_points_base_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    edge_sigma_px: float = 1.0
+    rim_sigma_px: float = 1.0
+    depth_sigma_m: float = 0.003
+
+    @property
+    def count(self) -> int:
+        """How many measurements it holds."""
+        return len(self.edge_px) + len(self.rim_px) + len(self.top_points_base_m)
+
+
+@dataclass(frozen=True)
+class Hole:
+    """A hole of the rack in the base frame: its centre on the floor (m, 3), its half side (m; square), and the
+    ranges of the tubes it can hold: radius (m) and largest tilt (rad)."""
+
+    floor_centre_m: np.ndarray
+    half_side_m: float
+    radius_range_m: tuple[float, float] = (0.005, 0.0095)
+    max_tilt_rad: float = np.radians(8.0)
+
+
+@dataclass(frozen=True)
+class TubeEstimate:
+    """A fused tube: its top centre (base, m), unit axis (base, pointing up), radius (m), height of the top above
+    the hole's floor (m), the covariance (6 x 6) of PARAMETERS, the 1-sigma of the top horizontally (largest
+    axis of its ellipse) and vertically (m), each view's mean robust weight (1: fully used), the a-posteriori
+    variance factor, and whether enough views agree on it for it to count as a tube."""
+
+    top_m: np.ndarray
+    axis: np.ndarray
+    radius_m: float
+    height_m: float
+    covariance: np.ndarray
+    sigma_horizontal_m: float
+    sigma_vertical_m: float
+    view_weights: dict
+    variance_factor: float
+    present: bool
+
+    @property
+    def tilt_rad(self) -> float:
+        """The axis's angle from vertical (rad)."""
+        return float(np.arccos(np.clip(self.axis[2], -1.0, 1.0)))
+
+
+def _axis(tilt) -> np.ndarray:
+    direction = np.array([tilt[0], tilt[1], 1.0])
+    return direction / np.linalg.norm(direction)
+
+
+def _project(intrinsics: Intrinsics, T_cam_base, points_base) -> np.ndarray:
+    """Pixels (n, 2) of base-frame points (n, 3) in an undistorted pinhole camera."""
+    p = np.asarray(points_base) @ T_cam_base[:3, :3].T + T_cam_base[:3, 3]
+    return np.column_stack([intrinsics.fx * p[:, 0] / p[:, 2] + intrinsics.cx,
+                            intrinsics.fy * p[:, 1] / p[:, 2] + intrinsics.cy])
+
+
+def limb_lines(intrinsics: Intrinsics, T_base_cam, top, axis, radius_m: float, length_m: float) -> dict:
+    """The image lines of the cylinder's two outline generators as (unit normal n pointing away from the axis,
+    offset c; n . x = c on the line, px), keyed +1 and -1 for the side of larger and smaller u across the
+    projected axis; length_m is how far down from the top they are projected."""
+    centre = np.asarray(T_base_cam)[:3, 3]
+    w = centre - top
+    across = w - (w @ axis) * axis
+    distance = np.linalg.norm(across)
+    e = across / distance
+    f = np.cross(axis, e)
+    ratio = min(radius_m / distance, 1.0)
+    T_cam_base = invert(T_base_cam)
+    axis_px = _project(intrinsics, T_cam_base, np.array([top, top - length_m * axis]))
+    axis_n = np.array([-(axis_px[1, 1] - axis_px[0, 1]), axis_px[1, 0] - axis_px[0, 0]])
+    axis_n /= np.linalg.norm(axis_n)
+    if axis_n[0] < 0:
+        axis_n = -axis_n  # +1 side: larger u across the axis
+    lines = {}
+    for sign in (1.0, -1.0):
+        offset = radius_m * (ratio * e + sign * np.sqrt(1.0 - ratio ** 2) * f)
+        ends = _project(intrinsics, T_cam_base, np.array([top + offset, top + offset - length_m * axis]))
+        d = ends[1] - ends[0]
+        n = np.array([-d[1], d[0]]) / np.linalg.norm(d)
+        c = n @ ends[0]
+        if n @ axis_px[0] - c > 0:  # the outward normal: the axis on the line's negative side
+            n, c = -n, -c
+        lines[1 if (ends[0] - axis_px[0]) @ axis_n > 0 else -1] = (n, c)
+    return lines
+
+
+def _rim_residuals(view: View, sighting: TubeSighting, top, axis, radius_m: float) -> np.ndarray:
+    """Rim points: where each pixel's ray meets the top plane, its distance from the top centre minus the radius,
+    in pixels at that depth."""
+    if not len(sighting.rim_px):
+        return np.zeros(0)
+    K = view.intrinsics
+    T = view.T_base_cam
+    rays_cam = np.column_stack([(sighting.rim_px[:, 0] - K.cx) / K.fx, (sighting.rim_px[:, 1] - K.cy) / K.fy,
+                                np.ones(len(sighting.rim_px))])
+    rays = rays_cam @ T[:3, :3].T
+    origin = T[:3, 3]
+    along = ((top - origin) @ axis) / (rays @ axis)
+    hits = origin + along[:, None] * rays
+    off_plane = hits - top
+    radial = np.linalg.norm(off_plane - np.outer(off_plane @ axis, axis), axis=1)
+    depth = along * rays_cam[:, 2]
+    return (radial - radius_m) * K.fx / depth / sighting.rim_sigma_px
+
+
+def _residuals(theta, views: dict, sightings: list, hole: Hole, length_m: float) -> np.ndarray:
+    top, axis, radius = theta[:3], _axis(theta[3:5]), theta[5]
+    parts = []
+    for sighting in sightings:
+        view = views[sighting.view]
+        if len(sighting.edge_px):
+            lines = limb_lines(view.intrinsics, view.T_base_cam, top, axis, radius, length_m)
+            normals = np.array([lines[int(s)][0] for s in sighting.edge_side])
+            offsets = np.array([lines[int(s)][1] for s in sighting.edge_side])
+            parts.append((np.einsum("ij,ij->i", normals, sighting.edge_px) - offsets) / sighting.edge_sigma_px)
+        parts.append(_rim_residuals(view, sighting, top, axis, radius))
+        if len(sighting.top_points_base_m):
+            parts.append(((sighting.top_points_base_m - top) / sighting.depth_sigma_m).ravel())
+    foot = top - axis * (top[2] - hole.floor_centre_m[2]) / axis[2]
+    outside = np.abs(foot[:2] - hole.floor_centre_m[:2]) - (hole.half_side_m - radius)
+    parts.append(np.maximum(outside, 0.0) / 1e-4)
+    return np.concatenate(parts)
+
+
+def _perturbed(view: View, handeye_delta=None, robot_delta=None) -> View:
+    """The view with its hand-eye and/or flange pose moved by [dx, dy, dz, rx, ry, rz] (m, rad)."""
+    T_ee_cam = view.T_ee_cam if handeye_delta is None else view.T_ee_cam @ from_ur_pose(handeye_delta)
+    T_base_ee = view.T_base_ee if robot_delta is None else view.T_base_ee @ from_ur_pose(robot_delta)
+    return View(view.name, view.intrinsics, T_base_ee, T_ee_cam, view.handeye_sigma_m, view.handeye_sigma_rad,
+                view.robot_sigma_m, view.robot_sigma_rad, view.frame)
+
+
+def _pose_covariance(theta, views: dict, sightings: list, hole: Hole, length_m: float, J) -> np.ndarray:
+    """The parameters' covariance from the views' pose uncertainty, through the fit's normal equations: the
+    hand-eye error is one perturbation shared by every view, the robot's one per view."""
+    used = {s.view for s in sightings}
+    H = J.T @ J
+    H_inv = np.linalg.pinv(H)
+    covariance = np.zeros((6, 6))
+    base = _residuals(theta, views, sightings, hole, length_m)
+
+    def sensitivity(changed: dict, index: int, step: float) -> np.ndarray:
+        r = _residuals(theta, {**views, **changed}, sightings, hole, length_m)
+        return -H_inv @ (J.T @ ((r - base) / step))
+
+    sample = views[next(iter(used))]
+    handeye_sigmas = [sample.handeye_sigma_m] * 3 + [sample.handeye_sigma_rad] * 3
+    for k, sigma in enumerate(handeye_sigmas):
+        if sigma > 0:
+            delta = np.zeros(6)
+            delta[k] = POSE_STEP[k // 3]
+            d = sensitivity({name: _perturbed(views[name], handeye_delta=delta) for name in used}, k, delta[k])
+            covariance += sigma ** 2 * np.outer(d, d)
+    for name in used:
+        view = views[name]
+        for k, sigma in enumerate([view.robot_sigma_m] * 3 + [view.robot_sigma_rad] * 3):
+            if sigma > 0:
+                delta = np.zeros(6)
+                delta[k] = POSE_STEP[k // 3]
+                d = sensitivity({name: _perturbed(view, robot_delta=delta)}, k, delta[k])
+                covariance += sigma ** 2 * np.outer(d, d)
+    return covariance
+
+
+def _initial(sightings: list, views: dict, hole: Hole, length_m: float) -> np.ndarray:
+    """A start: upright over the hole's centre, the mean radius, the top at the depth points' mean height when
+    there are any, else length_m above the floor."""
+    top = hole.floor_centre_m + [0.0, 0.0, length_m]
+    depth = [s.top_points_base_m for s in sightings if len(s.top_points_base_m)]
+    if depth:
+        top = np.concatenate(depth).mean(axis=0)
+    return np.array([*top, 0.0, 0.0, float(np.mean(hole.radius_range_m))])
+
+
+def fuse_tube(views, sightings, hole: Hole, length_m: float, start=None, min_views: int = 2,
+              min_weight: float = 0.5) -> TubeEstimate | None:
+    """The tube in one hole from its sightings in several views (views: View list; length_m: the tube length the
+    start assumes, m). None when nothing was seen. `present` needs min_views views whose mean robust weight is at
+    least min_weight: an outline that only one view shows, or that the views place inconsistently, is no tube."""
+    views = {view.name: view for view in views}
+    sightings = [s for s in sightings if s.count > 0]
+    if not sightings:
+        return None
+    theta0 = _initial(sightings, views, hole, length_m) if start is None else np.asarray(start, dtype=float)
+    max_tan = np.tan(hole.max_tilt_rad)
+    lower = [-np.inf, -np.inf, -np.inf, -max_tan, -max_tan, hole.radius_range_m[0]]
+    upper = [np.inf, np.inf, np.inf, max_tan, max_tan, hole.radius_range_m[1]]
+    theta0 = np.clip(theta0, np.array(lower) + 1e-9, np.array(upper) - 1e-9)
+    fit = least_squares(_residuals, theta0, args=(views, sightings, hole, length_m), bounds=(lower, upper),
+                        loss="cauchy", f_scale=CAUCHY_SCALE, x_scale=[0.01, 0.01, 0.01, 0.05, 0.05, 0.001])
+    theta = fit.x
+    residuals = _residuals(theta, views, sightings, hole, length_m)
+    weights = 1.0 / (1.0 + (residuals / CAUCHY_SCALE) ** 2)
+    J = fit.jac * np.sqrt(weights)[:, None]
+    dof = max(len(residuals) - len(theta), 1)
+    variance_factor = float(np.sum(weights * residuals ** 2) / dof)
+    # Views that disagree more than their sigmas say (a stale hand-eye, a loose mount) scale every part.
+    covariance = (np.linalg.pinv(J.T @ J) + _pose_covariance(theta, views, sightings, hole, length_m, J)) \
+        * max(variance_factor, 1.0)
+    view_weights, start_index = {}, 0
+    for sighting in sightings:
+        count = len(sighting.edge_px) + len(sighting.rim_px) + 3 * len(sighting.top_points_base_m)
+        chunk = weights[start_index:start_index + count]
+        view_weights[sighting.view] = float(chunk.mean()) if count else 0.0
+        start_index += count
+    horizontal = float(np.sqrt(np.linalg.eigvalsh(covariance[:2, :2]).max()))
+    axis = _axis(theta[3:5])
+    present = sum(w >= min_weight for w in view_weights.values()) >= min_views
+    return TubeEstimate(theta[:3].copy(), axis, float(theta[5]), float(theta[2] - hole.floor_centre_m[2]),
+                        covariance, horizontal, float(np.sqrt(covariance[2, 2])), view_weights, variance_factor,
+                        present)
+
+
+def predicted_covariance(estimate: TubeEstimate, views, sightings, hole: Hole, length_m: float) -> np.ndarray:
+    """The covariance the fit would have at the estimate with these views and sightings (sightings predicted
+    from the estimate for views not yet captured): the next-best view is the one that shrinks it most."""
+    views = {view.name: view for view in views}
+    theta = np.array([*estimate.top_m, estimate.axis[0] / estimate.axis[2], estimate.axis[1] / estimate.axis[2],
+                      estimate.radius_m])
+    steps = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-7])
+    base = _residuals(theta, views, sightings, hole, length_m)
+    J = np.column_stack([(_residuals(theta + np.eye(6)[k] * steps[k], views, sightings, hole, length_m) - base)
+                         / steps[k] for k in range(6)])
+    return np.linalg.pinv(J.T @ J) + _pose_covariance(theta, views, sightings, hole, length_m, J)
+
+
+def sighting_of(view: View, top, axis, radius_m: float, length_m: float, visible_m: float, samples: int = 12,
+                edge_sigma_px: float = 0.5, rim_sigma_px: float = 0.5, rng=None) -> TubeSighting:
+    """What a view would show of a tube (top centre, unit axis, radius, length, all m, base frame): points on
+    its two outline generators over the top visible_m of it and on its rim, with Gaussian pixel noise of the given
+    1-sigmas when rng is given. For predicting views and for tests."""
+    lines = limb_lines(view.intrinsics, view.T_base_cam, top, axis, radius_m, length_m)
+    T_cam_base = invert(view.T_base_cam)
+    along = np.linspace(0.0, visible_m, samples)
+    axis_px = _project(view.intrinsics, T_cam_base, top[None] - along[:, None] * axis[None])
+    edge, side = [], []
+    for s, (n, c) in lines.items():
+        edge.append(axis_px - np.outer(n @ axis_px.T - c, n))  # the axis samples moved onto the limb line
+        side.append(np.full(samples, s))
+    e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    angles = np.linspace(0, 2 * np.pi, samples, endpoint=False)
+    rim = _project(view.intrinsics, T_cam_base, top + radius_m * (np.outer(np.cos(angles), e1)
+                                                                + np.outer(np.sin(angles), e2)))
+    edge = np.vstack(edge)
+    if rng is not None:
+        edge = edge + rng.normal(0.0, edge_sigma_px, edge.shape)
+        rim = rim + rng.normal(0.0, rim_sigma_px, rim.shape)
+    return TubeSighting(view.name, edge, np.concatenate(side), rim, edge_sigma_px=edge_sigma_px,
+                        rim_sigma_px=rim_sigma_px)
