@@ -214,7 +214,7 @@ def _pose_covariance(theta, views: dict, sightings: list, hole: Hole, length_m: 
     covariance = np.zeros((6, 6))
     base = _residuals(theta, views, sightings, hole, length_m)
 
-    def sensitivity(changed: dict, index: int, step: float) -> np.ndarray:
+    def sensitivity(changed: dict, step: float) -> np.ndarray:
         r = _residuals(theta, {**views, **changed}, sightings, hole, length_m)
         return -H_inv @ (J.T @ ((r - base) / step))
 
@@ -224,7 +224,7 @@ def _pose_covariance(theta, views: dict, sightings: list, hole: Hole, length_m: 
         if sigma > 0:
             delta = np.zeros(6)
             delta[k] = POSE_STEP[k // 3]
-            d = sensitivity({name: _perturbed(views[name], handeye_delta=delta) for name in used}, k, delta[k])
+            d = sensitivity({name: _perturbed(views[name], handeye_delta=delta) for name in used}, delta[k])
             covariance += sigma ** 2 * np.outer(d, d)
     for name in used:
         view = views[name]
@@ -232,7 +232,7 @@ def _pose_covariance(theta, views: dict, sightings: list, hole: Hole, length_m: 
             if sigma > 0:
                 delta = np.zeros(6)
                 delta[k] = POSE_STEP[k // 3]
-                d = sensitivity({name: _perturbed(view, robot_delta=delta)}, k, delta[k])
+                d = sensitivity({name: _perturbed(view, robot_delta=delta)}, delta[k])
                 covariance += sigma ** 2 * np.outer(d, d)
     return covariance
 
