@@ -122,7 +122,7 @@ def _axis(tilt) -> np.ndarray:
     return direction / np.linalg.norm(direction)
 
 
-def _project(intrinsics: Intrinsics, T_cam_base, points_base) -> np.ndarray:
+def project_points(intrinsics: Intrinsics, T_cam_base, points_base) -> np.ndarray:
     """Pixels (n, 2) of base-frame points (n, 3) in an undistorted pinhole camera."""
     p = np.asarray(points_base) @ T_cam_base[:3, :3].T + T_cam_base[:3, 3]
     return np.column_stack([intrinsics.fx * p[:, 0] / p[:, 2] + intrinsics.cx,
@@ -141,7 +141,7 @@ def limb_lines(intrinsics: Intrinsics, T_base_cam, top, axis, radius_m: float, l
     f = np.cross(axis, e)
     ratio = min(radius_m / distance, 1.0)
     T_cam_base = invert(T_base_cam)
-    axis_px = _project(intrinsics, T_cam_base, np.array([top, top - length_m * axis]))
+    axis_px = project_points(intrinsics, T_cam_base, np.array([top, top - length_m * axis]))
     axis_n = np.array([-(axis_px[1, 1] - axis_px[0, 1]), axis_px[1, 0] - axis_px[0, 0]])
     axis_n /= np.linalg.norm(axis_n)
     if axis_n[0] < 0:
@@ -149,7 +149,7 @@ def limb_lines(intrinsics: Intrinsics, T_base_cam, top, axis, radius_m: float, l
     lines = {}
     for sign in (1.0, -1.0):
         offset = radius_m * (ratio * e + sign * np.sqrt(1.0 - ratio ** 2) * f)
-        ends = _project(intrinsics, T_cam_base, np.array([top + offset, top + offset - length_m * axis]))
+        ends = project_points(intrinsics, T_cam_base, np.array([top + offset, top + offset - length_m * axis]))
         d = ends[1] - ends[0]
         n = np.array([-d[1], d[0]]) / np.linalg.norm(d)
         c = n @ ends[0]
@@ -307,7 +307,7 @@ def sighting_of(view: View, top, axis, radius_m: float, length_m: float, visible
     lines = limb_lines(view.intrinsics, view.T_base_cam, top, axis, radius_m, length_m)
     T_cam_base = invert(view.T_base_cam)
     along = np.linspace(0.0, visible_m, samples)
-    axis_px = _project(view.intrinsics, T_cam_base, top[None] - along[:, None] * axis[None])
+    axis_px = project_points(view.intrinsics, T_cam_base, top[None] - along[:, None] * axis[None])
     edge, side = [], []
     for s, (n, c) in lines.items():
         edge.append(axis_px - np.outer(n @ axis_px.T - c, n))  # the axis samples moved onto the limb line
@@ -316,7 +316,7 @@ def sighting_of(view: View, top, axis, radius_m: float, length_m: float, visible
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(axis, e1)
     angles = np.linspace(0, 2 * np.pi, samples, endpoint=False)
-    rim = _project(view.intrinsics, T_cam_base, top + radius_m * (np.outer(np.cos(angles), e1)
+    rim = project_points(view.intrinsics, T_cam_base, top + radius_m * (np.outer(np.cos(angles), e1)
                                                                 + np.outer(np.sin(angles), e2)))
     edge = np.vstack(edge)
     if rng is not None:

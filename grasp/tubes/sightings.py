@@ -1,0 +1,117 @@
+"""What one view shows of the tube in one hole, read from its transparency mask: a TubeSighting for
+grasp.tubes.multiview.
+
+From the transparency mask (H x W bool, or a probability in [0, 1]) of a view whose camera pose is known
+(T_base_cam through the calibrated chain), for a hole of the rack in the base frame:
+1. the hole's upright axis is followed up from the rack's top face; the hole is occupied when the mask covers
+   most of its lowest OCCUPIED_SPAN_M, and the silhouette runs up to where the mask has ended for MASK_GAP_M;
+2. every EDGE_STEP_M along that run, the mask's two side edges are found across the projected axis (the last
+   pixel inside before the mask ends, refined to the half-way crossing of the bilinear mask): left and right
+   side-edge points;
+3. the projected axis (the middle of the two edges' lines) is followed up to where the mask ends; the mask's
+   outline around that end is the far half of the rim (the near half lies inside the silhouette): rim points.
+Pixel units are named _px, lengths are metres, poses are 4x4 T_base_x.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from calib.transforms import invert
+from grasp.tubes.multiview import Hole, TubeSighting, View, project_points
+
+HEIGHT_STEP_M = 0.0005
+MAX_HEIGHT_M = 0.17  # above the hole's floor
+OCCUPIED_SPAN_M = (0.003, 0.02)  # above the rack's top face
+MIN_OCCUPIED = 0.6
+MASK_GAP_M = 0.002
+EDGE_STEP_M = 0.002
+MAX_EDGE_SEARCH_PX = 80
+
+
+def _bilinear(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """Image values at sub-pixel positions (n, 2: u, v); 0 outside."""
+    maps = np.asarray(pixels, dtype=np.float32).reshape(-1, 1, 2)
+    return cv2.remap(np.asarray(image, dtype=np.float32), maps[..., 0], maps[..., 1], cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0).ravel()
+
+
+def _edge_along(mask_f: np.ndarray, start, direction) -> np.ndarray | None:
+    """The mask's edge on the ray from start (px) along direction (unit, px): where the bilinear mask first
+    falls through 0.5; None when it does not within MAX_EDGE_SEARCH_PX."""
+    steps = np.arange(0.0, MAX_EDGE_SEARCH_PX, 0.25)
+    values = _bilinear(mask_f, start[None] + steps[:, None] * direction[None])
+    below = np.flatnonzero(values < 0.5)
+    if not len(below) or below[0] == 0:
+        return None
+    k = below[0]
+    a, b = values[k - 1], values[k]
+    t = steps[k - 1] + (a - 0.5) / max(a - b, 1e-6) * (steps[k] - steps[k - 1])
+    return start + t * direction
+
+
+def _rim_points(mask_f: np.ndarray, edges: np.ndarray, sides: np.ndarray, up_px: np.ndarray) -> np.ndarray:
+    """Points of the mask's outline around the silhouette's far end: the projected axis is the middle of the two
+    side edges' lines, followed up (along up_px) to where the mask ends; the outline within a half width of that
+    end, and not below it by more than a third of one, is the far half of the rim."""
+    if (sides > 0).sum() < 2 or (sides < 0).sum() < 2:
+        return np.zeros((0, 2))
+    lines = [cv2.fitLine(edges[sides == side].astype(np.float32), cv2.DIST_L2, 0, 0.01, 0.01).ravel()
+             for side in (1, -1)]
+    up = up_px / max(np.linalg.norm(up_px), 1e-9)
+    directions = [line[:2] * np.sign(line[:2] @ up) for line in lines]
+    direction = (directions[0] + directions[1]) / np.linalg.norm(directions[0] + directions[1])
+    point = (lines[0][2:] + lines[1][2:]) / 2
+    normal = np.array([-direction[1], direction[0]])
+    half_width = abs((lines[0][2:] - lines[1][2:]) @ normal) / 2
+    highest = edges[np.argmax(edges @ direction)]
+    start = point + ((highest - point) @ direction) * direction
+    end = _edge_along(mask_f, start, direction)
+    if end is None:
+        return np.zeros((0, 2))
+    contours, _ = cv2.findContours((mask_f >= 0.5).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    outline = np.vstack([c.reshape(-1, 2) for c in contours]).astype(float) if contours else np.zeros((0, 2))
+    offset = outline - end
+    near = (np.linalg.norm(offset, axis=1) < 1.2 * half_width) & (offset @ direction > -0.35 * half_width)
+    return outline[near]
+
+
+def sighting_from_cues(view: View, mask: np.ndarray, hole: Hole, rack_top_z_m: float, edge_sigma_px: float = 0.7, rim_sigma_px: float = 1.0) -> TubeSighting:
+    """The side-edge and rim points of the tube standing in `hole` as this view's cues show it (rack_top_z_m:
+    the height of the rack's top face in the base frame); an empty sighting when the hole looks empty or its
+    silhouette has no end in the image."""
+    mask_f = np.asarray(mask, dtype=np.float32)
+    T_cam_base = invert(view.T_base_cam)
+    heights = np.arange(rack_top_z_m - hole.floor_centre_m[2], MAX_HEIGHT_M, HEIGHT_STEP_M)
+    axis = hole.floor_centre_m + heights[:, None] * np.array([0.0, 0.0, 1.0])
+    if np.any(T_cam_base[2, :3] @ axis.T + T_cam_base[2, 3] <= 0.0):
+        return TubeSighting(view.name)
+    pixels = project_points(view.intrinsics, T_cam_base, axis)
+    on = _bilinear(mask_f, pixels) >= 0.5
+    above_top = heights - heights[0]
+    low = (above_top > OCCUPIED_SPAN_M[0]) & (above_top < OCCUPIED_SPAN_M[1])
+    if on[low].mean() < MIN_OCCUPIED:
+        return TubeSighting(view.name)
+    gap = int(round(MASK_GAP_M / HEIGHT_STEP_M))
+    end = int(np.flatnonzero(low)[-1])
+    while end + 1 < len(on) and on[end + 1:end + 1 + gap].any():
+        end += 1 + int(np.argmax(on[end + 1:end + 1 + gap]))
+    if end + gap >= len(on):
+        return TubeSighting(view.name)  # the silhouette runs on out of the search: no seen end
+    h, w = mask_f.shape
+    edges, sides = [], []
+    stride = int(round(EDGE_STEP_M / HEIGHT_STEP_M))
+    for k in range(int(np.flatnonzero(low)[0]), end - stride // 2, stride):
+        along = pixels[min(k + 1, len(pixels) - 1)] - pixels[max(k - 1, 0)]
+        across = np.array([-along[1], along[0]]) / max(np.linalg.norm(along), 1e-9)
+        if across[0] < 0:
+            across = -across  # +1: toward larger u
+        for side in (1, -1):
+            point = _edge_along(mask_f, pixels[k], side * across)
+            if point is not None and 0 <= point[0] < w and 0 <= point[1] < h:
+                edges.append(point)
+                sides.append(side)
+    rim = _rim_points(mask_f, np.array(edges).reshape(-1, 2), np.array(sides), pixels[end] - pixels[0])
+    return TubeSighting(view.name, np.array(edges).reshape(-1, 2), np.array(sides, dtype=float),
+                        np.array(rim).reshape(-1, 2), edge_sigma_px=edge_sigma_px, rim_sigma_px=rim_sigma_px)
