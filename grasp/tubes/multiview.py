@@ -146,17 +146,18 @@ def limb_lines(intrinsics: Intrinsics, T_base_cam, top, axis, radius_m: float, l
     axis_n /= np.linalg.norm(axis_n)
     if axis_n[0] < 0:
         axis_n = -axis_n  # +1 side: larger u across the axis
-    lines = {}
+    found = []
     for sign in (1.0, -1.0):
         offset = radius_m * (ratio * e + sign * np.sqrt(1.0 - ratio ** 2) * f)
         ends = project_points(intrinsics, T_cam_base, np.array([top + offset, top + offset - length_m * axis]))
         d = ends[1] - ends[0]
-        n = np.array([-d[1], d[0]]) / np.linalg.norm(d)
+        n = np.array([-d[1], d[0]]) / max(np.linalg.norm(d), 1e-12)
         c = n @ ends[0]
         if n @ axis_px[0] - c > 0:  # the outward normal: the axis on the line's negative side
             n, c = -n, -c
-        lines[1 if (ends[0] - axis_px[0]) @ axis_n > 0 else -1] = (n, c)
-    return lines
+        found.append(((ends[0] - axis_px[0]) @ axis_n, n, c))
+    low, high = sorted(found, key=lambda line: line[0])
+    return {1: high[1:], -1: low[1:]}
 
 
 def _rim_residuals(view: View, sighting: TubeSighting, top, axis, radius_m: float) -> np.ndarray:

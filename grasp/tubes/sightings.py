@@ -28,6 +28,7 @@ MIN_OCCUPIED = 0.6
 MASK_GAP_M = 0.002
 EDGE_STEP_M = 0.002
 MAX_EDGE_SEARCH_PX = 80
+REACH_RADII = 1.6  # an edge further from the axis than this many of the largest radius is a neighbour's
 
 
 def _bilinear(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
@@ -37,10 +38,10 @@ def _bilinear(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
                      borderMode=cv2.BORDER_CONSTANT, borderValue=0.0).ravel()
 
 
-def _edge_along(mask_f: np.ndarray, start, direction) -> np.ndarray | None:
+def _edge_along(mask_f: np.ndarray, start, direction, reach_px: float = MAX_EDGE_SEARCH_PX) -> np.ndarray | None:
     """The mask's edge on the ray from start (px) along direction (unit, px): where the bilinear mask first
-    falls through 0.5; None when it does not within MAX_EDGE_SEARCH_PX."""
-    steps = np.arange(0.0, MAX_EDGE_SEARCH_PX, 0.25)
+    falls through 0.5; None when it does not within reach_px (the glass runs on into a neighbour's)."""
+    steps = np.arange(0.0, reach_px, 0.25)
     values = _bilinear(mask_f, start[None] + steps[:, None] * direction[None])
     below = np.flatnonzero(values < 0.5)
     if not len(below) or below[0] == 0:
@@ -107,8 +108,10 @@ def sighting_from_cues(view: View, mask: np.ndarray, hole: Hole, rack_top_z_m: f
         across = np.array([-along[1], along[0]]) / max(np.linalg.norm(along), 1e-9)
         if across[0] < 0:
             across = -across  # +1: toward larger u
+        depth = T_cam_base[2, :3] @ axis[k] + T_cam_base[2, 3]
+        reach = REACH_RADII * hole.radius_range_m[1] * view.intrinsics.fx / depth
         for side in (1, -1):
-            point = _edge_along(mask_f, pixels[k], side * across)
+            point = _edge_along(mask_f, pixels[k], side * across, reach)
             if point is not None and 0 <= point[0] < w and 0 <= point[1] < h:
                 edges.append(point)
                 sides.append(side)
