@@ -54,3 +54,20 @@ def test_an_empty_hole_gives_an_empty_sighting():
     mask = mask_of(view, TOP + [0.04, 0.0, 0.0], np.array([0.0, 0.0, 1.0]), RADIUS_M, LENGTH_M)
     sighting = sighting_from_cues(view, mask, HOLE, RACK_TOP_Z_M)
     assert sighting.count == 0
+
+
+def test_with_the_boundary_cue_the_top_is_where_a_rim_circle_lies_on_the_boundaries():
+    views = views3()
+    sightings = []
+    for view in views:
+        mask = mask_of(view, TOP, AXIS, RADIUS_M, LENGTH_M)
+        # A tube behind this one continues the mask above its top; only the outline shows where the rim is.
+        behind = mask_of(view, TOP + [0.0, 0.02, 0.03], np.array([0.0, 0.0, 1.0]), RADIUS_M, LENGTH_M)
+        outline = cv2.morphologyEx((mask >= 0.5).astype(np.uint8), cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8))
+        sightings.append(sighting_from_cues(view, np.maximum(mask, behind), HOLE, RACK_TOP_Z_M,
+                                            boundary_probability=outline.astype(np.float32)))
+    fused = fuse_tube(views, sightings, HOLE, LENGTH_M)
+    error = np.linalg.norm(fused.top_m - TOP)
+    print(f"\nwith a tube behind: top off by {1000 * error:.3f} mm; weights {fused.view_weights}")
+    assert fused.present
+    assert error < 0.002  # measured 1.34 mm: the rim circles are searched around the upright axis, 5 mm off here

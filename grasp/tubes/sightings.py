@@ -28,6 +28,10 @@ MIN_OCCUPIED = 0.6
 MASK_GAP_M = 0.002
 EDGE_STEP_M = 0.002
 MAX_EDGE_SEARCH_PX = 80
+RIM_SAMPLES = 32
+MIN_BOUNDARY = 0.3  # a rim point needs this much boundary probability
+BOUNDARY_DILATION_PX = 3
+MIN_TOP_ABOVE_RACK_M = 0.015
 REACH_RADII = 1.6  # an edge further from the axis than this many of the largest radius is a neighbour's
 
 
@@ -78,10 +82,35 @@ def _rim_points(mask_f: np.ndarray, edges: np.ndarray, sides: np.ndarray, up_px:
     return outline[near]
 
 
-def sighting_from_cues(view: View, mask: np.ndarray, hole: Hole, rack_top_z_m: float, edge_sigma_px: float = 0.7, rim_sigma_px: float = 1.0) -> TubeSighting:
+def _rim_on_boundary(boundary: np.ndarray, view: View, T_cam_base, axis, candidates, hole: Hole):
+    """(index into axis of the best-supported top height, rim points px): the height among candidates whose
+    rim circle (of the hole's smallest, middle or largest radius) lies best on the occlusion boundaries, and the
+    boundary's peak on each radial ray around it (where it reaches MIN_BOUNDARY)."""
+    angles = np.linspace(0, 2 * np.pi, RIM_SAMPLES, endpoint=False)
+    ring = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(RIM_SAMPLES)])
+    radii = np.array([hole.radius_range_m[0], np.mean(hole.radius_range_m), hole.radius_range_m[1]])
+    circles = axis[candidates][:, None, None, :] + radii[None, :, None, None] * ring[None, None]
+    support = _bilinear(boundary, project_points(view.intrinsics, T_cam_base, circles.reshape(-1, 3)))
+    support = support.reshape(len(candidates), len(radii), RIM_SAMPLES).mean(axis=2)
+    best = int(candidates[np.unravel_index(np.argmax(support), support.shape)[0]])
+    fractions = np.linspace(0.0, 1.0, 32)
+    inner = project_points(view.intrinsics, T_cam_base, axis[best] + 0.8 * radii[0] * ring)
+    outer = project_points(view.intrinsics, T_cam_base, axis[best] + 1.2 * radii[-1] * ring)
+    lines = inner[:, None, :] + fractions[None, :, None] * (outer - inner)[:, None, :]
+    values = _bilinear(boundary, lines.reshape(-1, 2)).reshape(RIM_SAMPLES, len(fractions))
+    peaks = np.argmax(values, axis=1)
+    keep = (values[np.arange(RIM_SAMPLES), peaks] >= MIN_BOUNDARY) & (peaks > 0) & (peaks < len(fractions) - 1)
+    return best, lines[np.arange(RIM_SAMPLES), peaks][keep]
+
+
+def sighting_from_cues(view: View, mask: np.ndarray, hole: Hole, rack_top_z_m: float,
+                       boundary_probability: np.ndarray | None = None, edge_sigma_px: float = 0.7,
+                       rim_sigma_px: float = 1.0) -> TubeSighting:
     """The side-edge and rim points of the tube standing in `hole` as this view's cues show it (rack_top_z_m:
     the height of the rack's top face in the base frame); an empty sighting when the hole looks empty or its
-    silhouette has no end in the image."""
+    silhouette has no end in the image. With the occlusion-boundary probability (H x W in [0, 1]) the top is
+    where a rim circle lies best on the boundaries up to the silhouette's end (a tube behind can continue the
+    mask past this one's top), and the rim points are the boundary's peaks around it."""
     mask_f = np.asarray(mask, dtype=np.float32)
     T_cam_base = invert(view.T_base_cam)
     heights = np.arange(rack_top_z_m - hole.floor_centre_m[2], MAX_HEIGHT_M, HEIGHT_STEP_M)
@@ -100,6 +129,14 @@ def sighting_from_cues(view: View, mask: np.ndarray, hole: Hole, rack_top_z_m: f
         end += 1 + int(np.argmax(on[end + 1:end + 1 + gap]))
     if end + gap >= len(on):
         return TubeSighting(view.name)  # the silhouette runs on out of the search: no seen end
+    rim = None
+    if boundary_probability is not None:
+        kernel = np.ones((BOUNDARY_DILATION_PX, BOUNDARY_DILATION_PX), np.uint8)
+        boundary = cv2.dilate(np.asarray(boundary_probability, dtype=np.float32), kernel)
+        candidates = np.flatnonzero((above_top >= MIN_TOP_ABOVE_RACK_M) & (np.arange(len(on)) <= end + gap))
+        if not len(candidates):
+            return TubeSighting(view.name)
+        end, rim = _rim_on_boundary(boundary, view, T_cam_base, axis, candidates, hole)
     h, w = mask_f.shape
     edges, sides = [], []
     stride = int(round(EDGE_STEP_M / HEIGHT_STEP_M))
@@ -115,6 +152,7 @@ def sighting_from_cues(view: View, mask: np.ndarray, hole: Hole, rack_top_z_m: f
             if point is not None and 0 <= point[0] < w and 0 <= point[1] < h:
                 edges.append(point)
                 sides.append(side)
-    rim = _rim_points(mask_f, np.array(edges).reshape(-1, 2), np.array(sides), pixels[end] - pixels[0])
+    if rim is None:
+        rim = _rim_points(mask_f, np.array(edges).reshape(-1, 2), np.array(sides), pixels[end] - pixels[0])
     return TubeSighting(view.name, np.array(edges).reshape(-1, 2), np.array(sides, dtype=float),
                         np.array(rim).reshape(-1, 2), edge_sigma_px=edge_sigma_px, rim_sigma_px=rim_sigma_px)
