@@ -8,7 +8,7 @@ import numpy as np
 
 from calib.transforms import invert
 from grasp.tubes.multiview import fuse_tube, project_points
-from grasp.tubes.sightings import sighting_from_cues
+from grasp.tubes.sightings import sighting_from_cues, sightings_in_hole
 from test_tube_multiview import AXIS, HOLE, LENGTH_M, RADIUS_M, TOP, views3
 
 RACK_TOP_Z_M = HOLE.floor_centre_m[2] + 0.045
@@ -71,3 +71,17 @@ def test_with_the_boundary_cue_the_top_is_where_a_rim_circle_lies_on_the_boundar
     print(f"\nwith a tube behind: top off by {1000 * error:.3f} mm; weights {fused.view_weights}")
     assert fused.present
     assert error < 0.002  # measured 1.34 mm: the rim circles are searched around the upright axis, 5 mm off here
+
+
+def test_one_top_height_for_all_views_keeps_every_view_in_the_fit():
+    views = views3()
+    masks, boundaries = {}, {}
+    for view in views:
+        mask = mask_of(view, TOP, AXIS, RADIUS_M, LENGTH_M)
+        behind = mask_of(view, TOP + [0.0, 0.02, 0.03], np.array([0.0, 0.0, 1.0]), RADIUS_M, LENGTH_M)
+        outline = cv2.morphologyEx((mask >= 0.5).astype(np.uint8), cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8))
+        masks[view.name], boundaries[view.name] = np.maximum(mask, behind), outline.astype(np.float32)
+    fused = fuse_tube(views, sightings_in_hole(views, masks, boundaries, HOLE, RACK_TOP_Z_M), HOLE, LENGTH_M)
+    print(f"\nshared height: top off by {1000 * np.linalg.norm(fused.top_m - TOP):.3f} mm; weights {fused.view_weights}")
+    assert min(fused.view_weights.values()) > 0.8  # measured 0.90-0.98 (view a alone chose another height: 0.62)
+    assert np.linalg.norm(fused.top_m - TOP) < 0.002

@@ -15,6 +15,8 @@ Pixel units are named _px, lengths are metres, poses are 4x4 T_base_x.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
@@ -82,25 +84,145 @@ def _rim_points(mask_f: np.ndarray, edges: np.ndarray, sides: np.ndarray, up_px:
     return outline[near]
 
 
-def _rim_on_boundary(boundary: np.ndarray, view: View, T_cam_base, axis, candidates, hole: Hole):
-    """(index into axis of the best-supported top height, rim points px): the height among candidates whose
-    rim circle (of the hole's smallest, middle or largest radius) lies best on the occlusion boundaries, and the
-    boundary's peak on each radial ray around it (where it reaches MIN_BOUNDARY)."""
+def _rim_ring() -> np.ndarray:
     angles = np.linspace(0, 2 * np.pi, RIM_SAMPLES, endpoint=False)
-    ring = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(RIM_SAMPLES)])
-    radii = np.array([hole.radius_range_m[0], np.mean(hole.radius_range_m), hole.radius_range_m[1]])
-    circles = axis[candidates][:, None, None, :] + radii[None, :, None, None] * ring[None, None]
+    return np.column_stack([np.cos(angles), np.sin(angles), np.zeros(RIM_SAMPLES)])
+
+
+def _radii(hole: Hole) -> np.ndarray:
+    return np.array([hole.radius_range_m[0], np.mean(hole.radius_range_m), hole.radius_range_m[1]])
+
+
+def _rim_support(boundary: np.ndarray, view: View, T_cam_base, axis, hole: Hole) -> np.ndarray:
+    """For every height of the axis (n, 3; base), how well the rim circle there (best of the hole's smallest,
+    middle and largest radius) lies on the dilated occlusion boundaries (mean probability on RIM_SAMPLES points)."""
+    circles = axis[:, None, None, :] + _radii(hole)[None, :, None, None] * _rim_ring()[None, None]
     support = _bilinear(boundary, project_points(view.intrinsics, T_cam_base, circles.reshape(-1, 3)))
-    support = support.reshape(len(candidates), len(radii), RIM_SAMPLES).mean(axis=2)
-    best = int(candidates[np.unravel_index(np.argmax(support), support.shape)[0]])
+    return support.reshape(len(axis), 3, RIM_SAMPLES).mean(axis=2).max(axis=1)
+
+
+def _rim_points_at(boundary: np.ndarray, view: View, T_cam_base, top, hole: Hole) -> np.ndarray:
+    """The boundary's peak on each radial ray around a top centre (base, m), from 0.8 of the smallest radius to
+    1.2 of the largest, where it reaches MIN_BOUNDARY (px)."""
+    ring, radii = _rim_ring(), _radii(hole)
     fractions = np.linspace(0.0, 1.0, 32)
-    inner = project_points(view.intrinsics, T_cam_base, axis[best] + 0.8 * radii[0] * ring)
-    outer = project_points(view.intrinsics, T_cam_base, axis[best] + 1.2 * radii[-1] * ring)
+    inner = project_points(view.intrinsics, T_cam_base, top + 0.8 * radii[0] * ring)
+    outer = project_points(view.intrinsics, T_cam_base, top + 1.2 * radii[-1] * ring)
     lines = inner[:, None, :] + fractions[None, :, None] * (outer - inner)[:, None, :]
     values = _bilinear(boundary, lines.reshape(-1, 2)).reshape(RIM_SAMPLES, len(fractions))
     peaks = np.argmax(values, axis=1)
     keep = (values[np.arange(RIM_SAMPLES), peaks] >= MIN_BOUNDARY) & (peaks > 0) & (peaks < len(fractions) - 1)
-    return best, lines[np.arange(RIM_SAMPLES), peaks][keep]
+    return lines[np.arange(RIM_SAMPLES), peaks][keep]
+
+
+@dataclass
+class _Column:
+    """One view's look up a hole's axis: the axis heights (base, m), their pixels, where the mask covers them,
+    the lowest span's indices and the silhouette's end index."""
+
+    T_cam_base: np.ndarray
+    axis: np.ndarray
+    pixels: np.ndarray
+    low: np.ndarray
+    end: int
+
+
+def _column(view: View, mask_f: np.ndarray, hole: Hole, rack_top_z_m: float) -> _Column | None:
+    """The view's look up the hole's upright axis from the rack's top face; None when the hole looks empty, is
+    behind the camera, or its silhouette runs on out of the search (no seen end)."""
+    T_cam_base = invert(view.T_base_cam)
+    heights = np.arange(rack_top_z_m - hole.floor_centre_m[2], MAX_HEIGHT_M, HEIGHT_STEP_M)
+    axis = hole.floor_centre_m + heights[:, None] * np.array([0.0, 0.0, 1.0])
+    if np.any(T_cam_base[2, :3] @ axis.T + T_cam_base[2, 3] <= 0.0):
+        return None
+    pixels = project_points(view.intrinsics, T_cam_base, axis)
+    on = _bilinear(mask_f, pixels) >= 0.5
+    above_top = heights - heights[0]
+    low = np.flatnonzero((above_top > OCCUPIED_SPAN_M[0]) & (above_top < OCCUPIED_SPAN_M[1]))
+    if on[low].mean() < MIN_OCCUPIED:
+        return None
+    gap = int(round(MASK_GAP_M / HEIGHT_STEP_M))
+    end = int(low[-1])
+    while end + 1 < len(on) and on[end + 1:end + 1 + gap].any():
+        end += 1 + int(np.argmax(on[end + 1:end + 1 + gap]))
+    if end + gap >= len(on):
+        return None
+    return _Column(T_cam_base, axis, pixels, low, end)
+
+
+def _edges(view: View, mask_f: np.ndarray, hole: Hole, column: _Column, top_index: int):
+    """Side-edge points (n, 2 px) and their sides every EDGE_STEP_M up the axis, from its lowest span to the
+    top."""
+    h, w = mask_f.shape
+    edges, sides = [], []
+    stride = int(round(EDGE_STEP_M / HEIGHT_STEP_M))
+    pixels, axis = column.pixels, column.axis
+    for k in range(int(column.low[0]), top_index - stride // 2, stride):
+        along = pixels[min(k + 1, len(pixels) - 1)] - pixels[max(k - 1, 0)]
+        across = np.array([-along[1], along[0]]) / max(np.linalg.norm(along), 1e-9)
+        if across[0] < 0:
+            across = -across  # +1: toward larger u
+        depth = column.T_cam_base[2, :3] @ axis[k] + column.T_cam_base[2, 3]
+        reach = REACH_RADII * hole.radius_range_m[1] * view.intrinsics.fx / depth
+        for side in (1, -1):
+            point = _edge_along(mask_f, pixels[k], side * across, reach)
+            if point is not None and 0 <= point[0] < w and 0 <= point[1] < h:
+                edges.append(point)
+                sides.append(side)
+    return np.array(edges).reshape(-1, 2), np.array(sides, dtype=float)
+
+
+def _dilated(boundary_probability) -> np.ndarray:
+    kernel = np.ones((BOUNDARY_DILATION_PX, BOUNDARY_DILATION_PX), np.uint8)
+    return cv2.dilate(np.asarray(boundary_probability, dtype=np.float32), kernel)
+
+
+def _candidates(column: _Column) -> np.ndarray:
+    """Axis indices a top may be at: MIN_TOP_ABOVE_RACK_M above the rack's top face up to the silhouette's end."""
+    gap = int(round(MASK_GAP_M / HEIGHT_STEP_M))
+    first = int(round(MIN_TOP_ABOVE_RACK_M / HEIGHT_STEP_M))
+    return np.arange(first, min(column.end + gap + 1, len(column.axis)))
+
+
+def _sighting(view: View, mask_f, hole: Hole, column: _Column, top_index: int, boundary, edge_sigma_px: float,
+              rim_sigma_px: float) -> TubeSighting:
+    edges, sides = _edges(view, mask_f, hole, column, top_index)
+    if boundary is not None:
+        rim = _rim_points_at(boundary, view, column.T_cam_base, column.axis[top_index], hole)
+    else:
+        rim = _rim_points(mask_f, edges, sides, column.pixels[column.end] - column.pixels[0])
+    return TubeSighting(view.name, edges, sides, np.asarray(rim).reshape(-1, 2), edge_sigma_px=edge_sigma_px,
+                        rim_sigma_px=rim_sigma_px)
+
+
+def sightings_in_hole(views, masks: dict, boundaries: dict, hole: Hole, rack_top_z_m: float,
+                      edge_sigma_px: float = 0.7, rim_sigma_px: float = 1.0) -> list[TubeSighting]:
+    """Every view's sighting of the tube in `hole` with one top height for all of them: the height whose rim
+    circles lie best on the views' boundaries together (summed over the views that see the hole occupied), so
+    that a neighbour's rim that one view takes for this tube's is outvoted. masks and boundaries map view names
+    to H x W images."""
+    looks = {}
+    for view in views:
+        mask_f = np.asarray(masks[view.name], dtype=np.float32)
+        column = _column(view, mask_f, hole, rack_top_z_m)
+        if column is not None:
+            looks[view.name] = (view, mask_f, column, _dilated(boundaries[view.name]))
+    if not looks:
+        return [TubeSighting(view.name) for view in views]
+    length = len(next(iter(looks.values()))[2].axis)
+    total = np.zeros(length)
+    for view, _, column, boundary in looks.values():
+        candidates = _candidates(column)
+        total[candidates] += _rim_support(boundary, view, column.T_cam_base, column.axis[candidates], hole)
+    top_index = int(np.argmax(total))
+    found = []
+    for view in views:
+        if view.name not in looks:
+            found.append(TubeSighting(view.name))
+            continue
+        _, mask_f, column, boundary = looks[view.name]
+        found.append(_sighting(view, mask_f, hole, column, top_index, boundary, edge_sigma_px, rim_sigma_px))
+    return found
 
 
 def sighting_from_cues(view: View, mask: np.ndarray, hole: Hole, rack_top_z_m: float,
@@ -110,49 +232,16 @@ def sighting_from_cues(view: View, mask: np.ndarray, hole: Hole, rack_top_z_m: f
     the height of the rack's top face in the base frame); an empty sighting when the hole looks empty or its
     silhouette has no end in the image. With the occlusion-boundary probability (H x W in [0, 1]) the top is
     where a rim circle lies best on the boundaries up to the silhouette's end (a tube behind can continue the
-    mask past this one's top), and the rim points are the boundary's peaks around it."""
+    mask past this one's top), and the rim points are the boundary's peaks around it; `sightings_in_hole` makes
+    that choice over several views at once."""
     mask_f = np.asarray(mask, dtype=np.float32)
-    T_cam_base = invert(view.T_base_cam)
-    heights = np.arange(rack_top_z_m - hole.floor_centre_m[2], MAX_HEIGHT_M, HEIGHT_STEP_M)
-    axis = hole.floor_centre_m + heights[:, None] * np.array([0.0, 0.0, 1.0])
-    if np.any(T_cam_base[2, :3] @ axis.T + T_cam_base[2, 3] <= 0.0):
+    column = _column(view, mask_f, hole, rack_top_z_m)
+    if column is None:
         return TubeSighting(view.name)
-    pixels = project_points(view.intrinsics, T_cam_base, axis)
-    on = _bilinear(mask_f, pixels) >= 0.5
-    above_top = heights - heights[0]
-    low = (above_top > OCCUPIED_SPAN_M[0]) & (above_top < OCCUPIED_SPAN_M[1])
-    if on[low].mean() < MIN_OCCUPIED:
-        return TubeSighting(view.name)
-    gap = int(round(MASK_GAP_M / HEIGHT_STEP_M))
-    end = int(np.flatnonzero(low)[-1])
-    while end + 1 < len(on) and on[end + 1:end + 1 + gap].any():
-        end += 1 + int(np.argmax(on[end + 1:end + 1 + gap]))
-    if end + gap >= len(on):
-        return TubeSighting(view.name)  # the silhouette runs on out of the search: no seen end
-    rim = None
+    boundary, top_index = None, column.end
     if boundary_probability is not None:
-        kernel = np.ones((BOUNDARY_DILATION_PX, BOUNDARY_DILATION_PX), np.uint8)
-        boundary = cv2.dilate(np.asarray(boundary_probability, dtype=np.float32), kernel)
-        candidates = np.flatnonzero((above_top >= MIN_TOP_ABOVE_RACK_M) & (np.arange(len(on)) <= end + gap))
-        if not len(candidates):
-            return TubeSighting(view.name)
-        end, rim = _rim_on_boundary(boundary, view, T_cam_base, axis, candidates, hole)
-    h, w = mask_f.shape
-    edges, sides = [], []
-    stride = int(round(EDGE_STEP_M / HEIGHT_STEP_M))
-    for k in range(int(np.flatnonzero(low)[0]), end - stride // 2, stride):
-        along = pixels[min(k + 1, len(pixels) - 1)] - pixels[max(k - 1, 0)]
-        across = np.array([-along[1], along[0]]) / max(np.linalg.norm(along), 1e-9)
-        if across[0] < 0:
-            across = -across  # +1: toward larger u
-        depth = T_cam_base[2, :3] @ axis[k] + T_cam_base[2, 3]
-        reach = REACH_RADII * hole.radius_range_m[1] * view.intrinsics.fx / depth
-        for side in (1, -1):
-            point = _edge_along(mask_f, pixels[k], side * across, reach)
-            if point is not None and 0 <= point[0] < w and 0 <= point[1] < h:
-                edges.append(point)
-                sides.append(side)
-    if rim is None:
-        rim = _rim_points(mask_f, np.array(edges).reshape(-1, 2), np.array(sides), pixels[end] - pixels[0])
-    return TubeSighting(view.name, np.array(edges).reshape(-1, 2), np.array(sides, dtype=float),
-                        np.array(rim).reshape(-1, 2), edge_sigma_px=edge_sigma_px, rim_sigma_px=rim_sigma_px)
+        boundary = _dilated(boundary_probability)
+        candidates = _candidates(column)
+        top_index = int(candidates[np.argmax(_rim_support(boundary, view, column.T_cam_base,
+                                                          column.axis[candidates], hole))])
+    return _sighting(view, mask_f, hole, column, top_index, boundary, edge_sigma_px, rim_sigma_px)
