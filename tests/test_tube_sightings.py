@@ -43,7 +43,8 @@ def test_three_views_of_drawn_cues_place_the_top_within_a_millimetre():
     fused = fuse_tube(views, sightings, HOLE, LENGTH_M)
     error = np.linalg.norm(fused.top_m - TOP)
     print(f"\ntop off by {1000 * error:.3f} mm, tilt {np.degrees(fused.tilt_rad):.2f} deg, radius "
-          f"{1000 * fused.radius_m:.2f} mm, sigma {1e3 * fused.sigma_horizontal_m:.3f} mm; weights {fused.view_weights}")
+          f"{1000 * fused.radius_m:.2f} mm, sigma {1e3 * fused.sigma_horizontal_m:.3f} mm; "
+          f"weights {fused.view_weights}")
     assert fused.present
     assert error < 0.001
     assert abs(np.degrees(fused.tilt_rad) - 3.0) < 1.0
@@ -82,6 +83,7 @@ def test_one_top_height_for_all_views_keeps_every_view_in_the_fit():
         outline = cv2.morphologyEx((mask >= 0.5).astype(np.uint8), cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8))
         masks[view.name], boundaries[view.name] = np.maximum(mask, behind), outline.astype(np.float32)
     fused = fuse_tube(views, sightings_in_hole(views, masks, boundaries, HOLE, RACK_TOP_Z_M), HOLE, LENGTH_M)
-    print(f"\nshared height: top off by {1000 * np.linalg.norm(fused.top_m - TOP):.3f} mm; weights {fused.view_weights}")
+    error_mm = 1000 * np.linalg.norm(fused.top_m - TOP)
+    print(f"\nshared height: top off by {error_mm:.3f} mm; weights {fused.view_weights}")
     assert min(fused.view_weights.values()) > 0.8  # measured 0.90-0.98 (view a alone chose another height: 0.62)
     assert np.linalg.norm(fused.top_m - TOP) < 0.002

@@ -7,7 +7,8 @@ as they were trained on) (each outcome is appended to outcomes.jsonl at once, so
 an interrupted run keeps what it measured; `summaries_from_outcomes` rebuilds the table, and a resumed run skips the
 (seed, method) picks the log already holds and reports the whole log). Each outcome carries the machine the cell's
 physics ran on (CPU, vector extensions, MuJoCo, numpy and BLAS builds: sim.cell.machine) and the physics cycles
-that fell behind the wall clock during the pick; `outcome_changes` compares two runs pick by pick. The world's truth decides:
+that fell behind the wall clock during the pick; `outcome_changes` compares two runs pick by pick.
+The world's truth decides:
 - success: the pick reported the tube placed and the world has it standing (tilt < MAX_STANDING_TILT_RAD) in a
   destination slot;
 - otherwise, the first that applies: not_detected (no trustworthy top), fault (robot or device fault),

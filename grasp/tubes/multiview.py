@@ -19,8 +19,8 @@ gets a small weight by its own residuals, and its weight is reported, never sile
 
 The covariance of (top centre, tilt, radius) is the fit's (from its Jacobian) plus the pose uncertainty carried
 through the fit, both scaled by the a-posteriori variance factor when the views disagree more than their sigmas
-say: so a weak calibration (a large 1-sigma) or a stale one (views that disagree) shows as a larger sigma. `predicted_covariance` gives what a
-further view would leave, for choosing the next one.
+say: so a weak calibration (a large 1-sigma) or a stale one (views that disagree) shows as a larger sigma.
+`predicted_covariance` gives what a further view would leave, for choosing the next one.
 """
 
 from __future__ import annotations
