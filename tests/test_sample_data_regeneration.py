@@ -1,4 +1,5 @@
-"""The embedded sample sets are exactly what their generators make from the recorded seeds."""
+"""The embedded sample sets are exactly what their generators make from the recorded seeds (images byte for byte,
+the ground truth's numbers to their last few bits)."""
 
 from __future__ import annotations
 
@@ -13,10 +14,39 @@ from sim.sample_intrinsics import ID_BOARD_SETS, generate_id_board_samples
 from sim.validation_sets import generate_validation_sets
 
 
+# Floats in the ground truth (joint angles from IK, poses) may differ in their last bits on another CPU (numpy's
+# and OpenBLAS's kernels are chosen at run time, docs/sim-cell.md): equal to this relative tolerance is the same.
+FLOAT_RTOL, FLOAT_ATOL = 1e-9, 1e-12
+
+
+def _differences(a, b, where: str = "") -> list[str]:
+    """Where two loaded YAML documents differ: numbers beyond FLOAT_RTOL / FLOAT_ATOL, anything else unequal."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        if a.keys() != b.keys():
+            return [f"{where}: keys {sorted(a)} != {sorted(b)}"]
+        return [d for key in a for d in _differences(a[key], b[key], f"{where}.{key}")]
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return [f"{where}: {len(a)} items != {len(b)}"]
+        return [d for k, (x, y) in enumerate(zip(a, b)) for d in _differences(x, y, f"{where}[{k}]")]
+    numbers = (int, float)
+    if isinstance(a, numbers) and isinstance(b, numbers) and not isinstance(a, bool) and not isinstance(b, bool):
+        return [] if abs(a - b) <= FLOAT_ATOL + FLOAT_RTOL * abs(b) else [f"{where}: {a!r} != {b!r}"]
+    return [] if a == b else [f"{where}: {a!r} != {b!r}"]
+
+
+def _same_file(generated, committed) -> bool:
+    """A YAML file holds the same values (numbers to FLOAT_RTOL); any other file is the same byte for byte."""
+    if generated.suffix == ".yaml":
+        found = _differences(yaml.safe_load(generated.read_text()), yaml.safe_load(committed.read_text()))
+        return not found
+    return filecmp.cmp(generated, committed, shallow=False)
+
+
 def _same_tree(generated, committed):
     names = sorted(p.relative_to(committed) for p in committed.rglob("*") if p.is_file())
     assert names == sorted(p.relative_to(generated) for p in generated.rglob("*") if p.is_file())
-    mismatched = [str(n) for n in names if not filecmp.cmp(generated / n, committed / n, shallow=False)]
+    mismatched = [str(n) for n in names if not _same_file(generated / n, committed / n)]
     assert mismatched == []
 
 
@@ -43,10 +73,10 @@ def test_validation_sets_regenerate_identically(tmp_path):
 
 
 def _same_subset(generated, committed, names):
-    """The generated files (the ground truth and the rendered `names`) equal the committed ones byte for byte."""
+    """The generated files (the ground truth and the rendered `names`) equal the committed ones (_same_file)."""
     assert sorted(p.name for p in generated.rglob("*") if p.is_file() and p.suffix == ".png") == sorted(names)
     for path in [p for p in generated.rglob("*") if p.is_file()]:
-        assert filecmp.cmp(path, committed / path.relative_to(generated), shallow=False), path.name
+        assert _same_file(path, committed / path.relative_to(generated)), path.name
 
 
 # Rendering a whole id-board set takes minutes on a loaded machine: these check the complete ground truth and a
