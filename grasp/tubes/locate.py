@@ -1,0 +1,86 @@
+"""Every hole of a rack from several calibrated views: is there a tube, and if so its fused top (grasp.tubes.multiview)
+with its covariance. One view is the K = 1 case of the same code.
+
+The input per view is a ViewCues: the View (intrinsics, T_base_ee at the capture time, T_ee_cam, their sigmas) and
+what its cues show: the transparency mask, the occlusion-boundary probability and the depth (completed or raw, m;
+0 = none). The rack is a grasp.pick.layout.RackLayout (its pose through the layout, its grid, its holes).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from grasp.tubes.multiview import Hole, TubeEstimate, View, fuse_tube
+from grasp.tubes.sightings import sightings_in_hole
+
+START_LENGTH_M = 0.1  # the tube length a fit starts from before its sightings say more
+
+
+@dataclass(frozen=True)
+class ViewCues:
+    """One view and its cues: mask (H x W, [0, 1]), boundary probability (H x W, [0, 1]) and depth (H x W, m, 0 =
+    none; the completion's or the sensor's)."""
+
+    view: View
+    mask: np.ndarray
+    boundary: np.ndarray
+    depth_m: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class HoleResult:
+    """One hole (row, col) of the rack: the fused tube when any view saw something there (else None)."""
+
+    row: int
+    col: int
+    hole: Hole
+    estimate: TubeEstimate | None
+
+    @property
+    def present(self) -> bool:
+        """Whether a tube stands in the hole."""
+        return self.estimate is not None and self.estimate.present
+
+    def as_dict(self) -> dict:
+        """JSON-ready: hole, presence and, for a tube, its top (m), sigmas (m), tilt (rad), radius (m), weights."""
+        out = {"row": self.row, "col": self.col, "present": self.present}
+        if self.present:
+            e = self.estimate
+            out.update({"top_base_m": [round(float(v), 6) for v in e.top_m],
+                        "sigma_horizontal_m": round(e.sigma_horizontal_m, 7),
+                        "sigma_vertical_m": round(e.sigma_vertical_m, 7), "tilt_rad": round(e.tilt_rad, 5),
+                        "radius_m": round(e.radius_m, 6), "height_m": round(e.height_m, 6),
+                        "view_weights": {k: round(v, 3) for k, v in e.view_weights.items()}})
+        return out
+
+
+def rack_holes(rack) -> list[tuple[int, int, Hole]]:
+    """The holes of a RackLayout in the base frame: (row, col, Hole) row by row."""
+    description = rack.description()
+    down = rack.T_base_rack[:3, 2] * rack.depth_m
+    holes = []
+    for row in range(rack.rows):
+        for col in range(rack.cols):
+            floor = rack.slot_top(row, col) - down
+            holes.append((row, col, Hole(floor, description.hole_radius_m, tuple(description.tube_radius_m),
+                                         np.radians(description.max_tilt_deg))))
+    return holes
+
+
+def locate_tubes(cues: list[ViewCues], rack, min_views: int | None = None) -> list[HoleResult]:
+    """Every hole of `rack` (a RackLayout) from the views' cues: one fused estimate per hole that any view shows
+    occupied. min_views: how many agreeing views make a tube present (default: 2, or 1 with a single view)."""
+    if not cues:
+        raise ValueError("locate_tubes needs at least one view")
+    views = [c.view for c in cues]
+    masks = {c.view.name: c.mask for c in cues}
+    boundaries = {c.view.name: c.boundary for c in cues}
+    needed = min_views if min_views is not None else min(2, len(cues))
+    results = []
+    for row, col, hole in rack_holes(rack):
+        sightings = sightings_in_hole(views, masks, boundaries, hole, rack.top_z)
+        estimate = fuse_tube(views, sightings, hole, START_LENGTH_M, min_views=needed)
+        results.append(HoleResult(row, col, hole, estimate))
+    return results
