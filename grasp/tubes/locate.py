@@ -16,6 +16,7 @@ from grasp.tubes.multiview import Hole, TubeEstimate, View, fuse_tube
 from grasp.tubes.sightings import sightings_in_hole
 
 START_LENGTH_M = 0.1  # the tube length a fit starts from before its sightings say more
+REFITS = 1  # after the first fit along the hole's upright axis, the sightings are read again along the fitted one
 
 
 @dataclass(frozen=True)
@@ -76,11 +77,44 @@ def locate_tubes(cues: list[ViewCues], rack, min_views: int | None = None) -> li
         raise ValueError("locate_tubes needs at least one view")
     views = [c.view for c in cues]
     masks = {c.view.name: c.mask for c in cues}
-    boundaries = {c.view.name: c.boundary for c in cues}
+    boundaries = {c.view.name: c.boundary for c in cues if c.boundary is not None}
+    depths = {c.view.name: c.depth_m for c in cues if c.depth_m is not None}
     needed = min_views if min_views is not None else min(2, len(cues))
     results = []
     for row, col, hole in rack_holes(rack):
-        sightings = sightings_in_hole(views, masks, boundaries, hole, rack.top_z)
-        estimate = fuse_tube(views, sightings, hole, START_LENGTH_M, min_views=needed)
+        estimate = None
+        for _ in range(1 + REFITS):
+            axis_estimate = None if estimate is None else _axis_line(estimate, hole)
+            sightings = sightings_in_hole(views, masks, boundaries, hole, rack.top_z, depths, axis_estimate)
+            start = None if estimate is None else _theta(estimate)
+            fused = fuse_tube(views, sightings, hole, START_LENGTH_M, start=start, min_views=needed)
+            if fused is None:
+                break
+            estimate = fused
         results.append(HoleResult(row, col, hole, estimate))
     return results
+
+
+def _axis_line(estimate: TubeEstimate, hole: Hole) -> tuple:
+    """(foot on the hole's floor, unit axis, radius) of a fitted tube (base, m)."""
+    foot = estimate.top_m - estimate.axis * (estimate.top_m[2] - hole.floor_centre_m[2]) / estimate.axis[2]
+    return foot, estimate.axis, estimate.radius_m
+
+
+def _theta(estimate: TubeEstimate) -> np.ndarray:
+    """The fit's parameters (multiview.PARAMETERS) of an estimate."""
+    return np.array([*estimate.top_m, estimate.axis[0] / estimate.axis[2], estimate.axis[1] / estimate.axis[2],
+                     estimate.radius_m])
+
+
+def view_cues(method, view: View, frame) -> ViewCues:
+    """One view's cues from its capture (a grasp.depth.frames.RgbdFrame): the completion `method` (a
+    grasp.depth.evaluate.Method with a cue provider) run on the frame gives the transparency mask, the
+    occlusion-boundary probability and the completed depth (m; 0 below the method's trusted range)."""
+    if method.cues is None:
+        raise ValueError(f"method {method.name} has no cues: tubes are located from a mask and boundaries")
+    cache: dict = {}
+    depth = np.array(method.run(frame, cache), dtype=np.float32)
+    depth[~(depth >= method.options.min_depth_m)] = 0.0  # the solver's unanchored regions run towards zero
+    cues = cache[method.cues.name]
+    return ViewCues(view, cues.mask, cues.boundary_probability, depth)

@@ -65,7 +65,8 @@ class View:
 class TubeSighting:
     """What one view shows of the tube in one hole: side-edge points (n, 2 px) with their sides (n,: +1 right,
     -1 left of the axis, looking along the image's +u), rim points (m, 2 px), top-centre points from depth (k, 3;
-    base frame, m), and the 1-sigma of each kind (px, px, m)."""
+    base frame, m), the top's height where the view's silhouette ends (base z, m; None: not seen), and the
+    1-sigma of each kind (px, px, m, m)."""
 
     view: str
     edge_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
@@ -75,11 +76,19 @@ class TubeSighting:
     edge_sigma_px: float = 1.0
     rim_sigma_px: float = 1.0
     depth_sigma_m: float = 0.003
+    top_height_m: float | None = None
+    top_height_sigma_m: float = 0.001
+
+    @property
+    def residual_count(self) -> int:
+        """How many residuals it adds to the fit."""
+        return len(self.edge_px) + len(self.rim_px) + 3 * len(self.top_points_base_m) + \
+            (self.top_height_m is not None)
 
     @property
     def count(self) -> int:
         """How many measurements it holds."""
-        return len(self.edge_px) + len(self.rim_px) + len(self.top_points_base_m)
+        return len(self.edge_px) + len(self.rim_px) + len(self.top_points_base_m) + (self.top_height_m is not None)
 
 
 @dataclass(frozen=True)
@@ -192,6 +201,8 @@ def _residuals(theta, views: dict, sightings: list, hole: Hole, length_m: float)
         parts.append(_rim_residuals(view, sighting, top, axis, radius))
         if len(sighting.top_points_base_m):
             parts.append(((sighting.top_points_base_m - top) / sighting.depth_sigma_m).ravel())
+        if sighting.top_height_m is not None:
+            parts.append(np.array([(top[2] - sighting.top_height_m) / sighting.top_height_sigma_m]))
     foot = top - axis * (top[2] - hole.floor_centre_m[2]) / axis[2]
     outside = np.abs(foot[:2] - hole.floor_centre_m[:2]) - (hole.half_side_m - radius)
     parts.append(np.maximum(outside, 0.0) / 1e-4)
@@ -275,7 +286,7 @@ def fuse_tube(views, sightings, hole: Hole, length_m: float, start=None, min_vie
         * max(variance_factor, 1.0)
     view_weights, start_index = {}, 0
     for sighting in sightings:
-        count = len(sighting.edge_px) + len(sighting.rim_px) + 3 * len(sighting.top_points_base_m)
+        count = sighting.residual_count
         chunk = weights[start_index:start_index + count]
         view_weights[sighting.view] = float(chunk.mean()) if count else 0.0
         start_index += count

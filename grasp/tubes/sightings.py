@@ -33,8 +33,12 @@ MAX_EDGE_SEARCH_PX = 80
 RIM_SAMPLES = 32
 MIN_BOUNDARY = 0.3  # a rim point needs this much boundary probability
 BOUNDARY_DILATION_PX = 3
-MIN_TOP_ABOVE_RACK_M = 0.015
 REACH_RADII = 1.6  # an edge further from the axis than this many of the largest radius is a neighbour's
+CAP_REACH_M = 0.002  # a depth point this much beyond the largest radius from the axis is still the tube's (a cap)
+TOP_END_SIGMA_M = 0.001  # a run end's 1-sigma (m)
+RADIUS_SIGMA_M = 0.0005  # the radius's 1-sigma (m) as a view's top height sees it
+TOP_AGREE_M = 0.003  # two views' tops this close agree
+TOP_REFINE_M = 0.003  # the rim search's reach around the agreed top (m)
 
 
 def _bilinear(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
@@ -102,67 +106,137 @@ def _rim_support(boundary: np.ndarray, view: View, T_cam_base, axis, hole: Hole)
 
 
 def _rim_points_at(boundary: np.ndarray, view: View, T_cam_base, top, hole: Hole) -> np.ndarray:
-    """The boundary's peak on each radial ray around a top centre (base, m), from 0.8 of the smallest radius to
-    1.2 of the largest, where it reaches MIN_BOUNDARY (px)."""
+    """On each radial ray around a top centre (base, m), from 0.8 of the smallest radius to 1.2 of the largest,
+    the middle of the boundary's band around its peak (the samples above half the peak's value), where the peak
+    reaches MIN_BOUNDARY (px)."""
     ring, radii = _rim_ring(), _radii(hole)
-    fractions = np.linspace(0.0, 1.0, 32)
+    fractions = np.linspace(0.0, 1.0, 48)
     inner = project_points(view.intrinsics, T_cam_base, top + 0.8 * radii[0] * ring)
     outer = project_points(view.intrinsics, T_cam_base, top + 1.2 * radii[-1] * ring)
     lines = inner[:, None, :] + fractions[None, :, None] * (outer - inner)[:, None, :]
     values = _bilinear(boundary, lines.reshape(-1, 2)).reshape(RIM_SAMPLES, len(fractions))
-    peaks = np.argmax(values, axis=1)
-    keep = (values[np.arange(RIM_SAMPLES), peaks] >= MIN_BOUNDARY) & (peaks > 0) & (peaks < len(fractions) - 1)
-    return lines[np.arange(RIM_SAMPLES), peaks][keep]
+    points = []
+    for k in range(RIM_SAMPLES):
+        peak = int(np.argmax(values[k]))
+        if values[k, peak] < MIN_BOUNDARY or peak == 0 or peak == len(fractions) - 1:
+            continue
+        band = values[k] >= 0.5 * values[k, peak]
+        low, high = peak, peak
+        while low > 0 and band[low - 1]:
+            low -= 1
+        while high < len(fractions) - 1 and band[high + 1]:
+            high += 1
+        if low == 0 or high == len(fractions) - 1:
+            continue
+        weights = values[k, low:high + 1]
+        fraction = float(weights @ fractions[low:high + 1] / weights.sum())
+        points.append(inner[k] + fraction * (outer[k] - inner[k]))
+    return np.array(points).reshape(-1, 2)
 
 
 @dataclass
-class _Column:
-    """One view's look up a hole's axis: the axis heights (base, m), their pixels, where the mask covers them,
-    the lowest span's indices and the silhouette's end index."""
+class _Look:
+    """One view's look up an axis line: the heights above the hole's floor (m), their points (base, m) and
+    pixels, which of them are covered (glass in the mask, or an opaque surface near the axis in the depth, such as
+    a cap), the lowest span's indices, and the index where the covered run ends."""
 
+    view: View
     T_cam_base: np.ndarray
+    heights: np.ndarray
     axis: np.ndarray
     pixels: np.ndarray
+    opaque: np.ndarray
     low: np.ndarray
     end: int
 
 
-def _column(view: View, mask_f: np.ndarray, hole: Hole, rack_top_z_m: float) -> _Column | None:
-    """The view's look up the hole's upright axis from the rack's top face; None when the hole looks empty, is
-    behind the camera, or its silhouette runs on out of the search (no seen end)."""
+def _depth_classes(view: View, depth_m, pixels, axis, direction, reach_m: float, min_z_m: float):
+    """Per axis point (pixels (n, 2), axis points (n, 3) on the line of unit direction; base, m), from the
+    depth (m; 0 = none) at its pixel: whether it is an opaque surface within reach_m of the axis line and higher
+    than min_z_m (a part of the tube, such as its cap), and whether it is a surface in front of the axis by more
+    than reach_m (something opaque hides the axis there)."""
+    h, w = depth_m.shape
+    u = np.clip(np.round(pixels[:, 0]).astype(int), 0, w - 1)
+    v = np.clip(np.round(pixels[:, 1]).astype(int), 0, h - 1)
+    z = np.nan_to_num(np.asarray(depth_m, dtype=np.float64)[v, u])
+    K = view.intrinsics
+    points_cam = np.column_stack([(pixels[:, 0] - K.cx) / K.fx * z, (pixels[:, 1] - K.cy) / K.fy * z, z])
+    T = view.T_base_cam
+    points = points_cam @ T[:3, :3].T + T[:3, 3]
+    offset = points - axis
+    off_axis = np.linalg.norm(offset - np.outer(offset @ direction, direction), axis=1)
+    axis_z = (axis - T[:3, 3]) @ T[:3, 2]
+    near = (z > 0) & (off_axis < reach_m) & (points[:, 2] > min_z_m)
+    return near, (z > 0) & ~near & (z < axis_z - reach_m)
+
+
+def _look(view: View, mask_f: np.ndarray, depth_m, hole: Hole, rack_top_z_m: float, foot, direction) -> _Look | None:
+    """The view's look up the axis line from the rack's top face; None when the hole looks empty, is behind the
+    camera, or its covered run goes on out of the search (no seen end)."""
     T_cam_base = invert(view.T_base_cam)
     heights = np.arange(rack_top_z_m - hole.floor_centre_m[2], MAX_HEIGHT_M, HEIGHT_STEP_M)
-    axis = hole.floor_centre_m + heights[:, None] * np.array([0.0, 0.0, 1.0])
+    axis = foot + (heights / direction[2])[:, None] * direction
     if np.any(T_cam_base[2, :3] @ axis.T + T_cam_base[2, 3] <= 0.0):
         return None
     pixels = project_points(view.intrinsics, T_cam_base, axis)
-    on = _bilinear(mask_f, pixels) >= 0.5
+    glass = _bilinear(mask_f, pixels) >= 0.5
+    opaque = hidden = np.zeros(len(axis), bool)
+    if depth_m is not None:
+        opaque, hidden = _depth_classes(view, depth_m, pixels, axis, direction,
+                                        hole.radius_range_m[1] + CAP_REACH_M, rack_top_z_m + OCCUPIED_SPAN_M[0])
+        opaque, hidden = opaque & ~glass, hidden & ~glass
+    on = glass | opaque | hidden  # hidden by something opaque in front: neither ends nor starts a run
     above_top = heights - heights[0]
     low = np.flatnonzero((above_top > OCCUPIED_SPAN_M[0]) & (above_top < OCCUPIED_SPAN_M[1]))
-    if on[low].mean() < MIN_OCCUPIED:
+    seen = low[~hidden[low]]
+    if len(seen) < MIN_OCCUPIED * len(low) or glass[seen].mean() < MIN_OCCUPIED:
         return None
     gap = int(round(MASK_GAP_M / HEIGHT_STEP_M))
     end = int(low[-1])
     while end + 1 < len(on) and on[end + 1:end + 1 + gap].any():
         end += 1 + int(np.argmax(on[end + 1:end + 1 + gap]))
-    if end + gap >= len(on):
+    h, w = mask_f.shape
+    beyond = pixels[min(end + gap, len(pixels) - 1)]
+    if end + gap >= len(on) or not (0 <= beyond[0] < w and 0 <= beyond[1] < h):
         return None
-    return _Column(T_cam_base, axis, pixels, low, end)
+    return _Look(view, T_cam_base, heights, axis, pixels, opaque, low, end)
 
 
-def _edges(view: View, mask_f: np.ndarray, hole: Hole, column: _Column, top_index: int):
+def _top_height(look: _Look, radius_m: float) -> tuple[float, float]:
+    """The top's height above the floor (m) that this look's run end gives, and its 1-sigma (m). The run ends
+    where the projected axis leaves the top's far rim (or the cap's), which is radius_m * cot(angle between the
+    viewing ray and the axis) above the top."""
+    point = look.axis[look.end]
+    ray = point - look.view.T_base_cam[:3, 3]
+    direction = look.axis[-1] - look.axis[0]
+    cos = abs(ray @ direction) / (np.linalg.norm(ray) * np.linalg.norm(direction))
+    cot = cos / max(np.sqrt(1.0 - cos ** 2), 1e-6)
+    return float(look.heights[look.end] - radius_m * cot), float(np.hypot(TOP_END_SIGMA_M, RADIUS_SIGMA_M * cot))
+
+
+def _lowest_agreed(heights: list[float]) -> float:
+    """Of the views' top heights (m), the lowest that another view agrees with within TOP_AGREE_M (a tube
+    behind can only lengthen a silhouette), else the lowest."""
+    ordered = sorted(heights)
+    for k, value in enumerate(ordered[:-1]):
+        if ordered[k + 1] - value <= TOP_AGREE_M:
+            return value
+    return ordered[0]
+
+
+def _edges(view: View, mask_f: np.ndarray, hole: Hole, look: _Look, top_index: int):
     """Side-edge points (n, 2 px) and their sides every EDGE_STEP_M up the axis, from its lowest span to the
     top."""
     h, w = mask_f.shape
     edges, sides = [], []
     stride = int(round(EDGE_STEP_M / HEIGHT_STEP_M))
-    pixels, axis = column.pixels, column.axis
-    for k in range(int(column.low[0]), top_index - stride // 2, stride):
+    pixels, axis = look.pixels, look.axis
+    for k in range(int(look.low[0]), min(top_index, len(pixels) - 1) - stride // 2, stride):
         along = pixels[min(k + 1, len(pixels) - 1)] - pixels[max(k - 1, 0)]
         across = np.array([-along[1], along[0]]) / max(np.linalg.norm(along), 1e-9)
         if across[0] < 0:
             across = -across  # +1: toward larger u
-        depth = column.T_cam_base[2, :3] @ axis[k] + column.T_cam_base[2, 3]
+        depth = look.T_cam_base[2, :3] @ axis[k] + look.T_cam_base[2, 3]
         reach = REACH_RADII * hole.radius_range_m[1] * view.intrinsics.fx / depth
         for side in (1, -1):
             point = _edge_along(mask_f, pixels[k], side * across, reach)
@@ -177,71 +251,81 @@ def _dilated(boundary_probability) -> np.ndarray:
     return cv2.dilate(np.asarray(boundary_probability, dtype=np.float32), kernel)
 
 
-def _candidates(column: _Column) -> np.ndarray:
-    """Axis indices a top may be at: MIN_TOP_ABOVE_RACK_M above the rack's top face up to the silhouette's end."""
-    gap = int(round(MASK_GAP_M / HEIGHT_STEP_M))
-    first = int(round(MIN_TOP_ABOVE_RACK_M / HEIGHT_STEP_M))
-    return np.arange(first, min(column.end + gap + 1, len(column.axis)))
+def _refined_top(looks: dict, hole: Hole, top_index: int) -> int:
+    """The axis index near top_index (within TOP_REFINE_M) whose rim circle lies best on the views' boundaries
+    together."""
+    reach = int(round(TOP_REFINE_M / HEIGHT_STEP_M))
+    any_look = next(iter(looks.values()))[1]
+    candidates = np.arange(max(top_index - reach, 0), min(top_index + reach + 1, len(any_look.axis)))
+    total = np.zeros(len(candidates))
+    for _, look, boundary in looks.values():
+        if boundary is not None:
+            total += _rim_support(boundary, look.view, look.T_cam_base, look.axis[candidates], hole)
+    return int(candidates[np.argmax(total)]) if total.any() else top_index
 
 
-def _sighting(view: View, mask_f, hole: Hole, column: _Column, top_index: int, boundary, edge_sigma_px: float,
-              rim_sigma_px: float) -> TubeSighting:
-    edges, sides = _edges(view, mask_f, hole, column, top_index)
-    if boundary is not None:
-        rim = _rim_points_at(boundary, view, column.T_cam_base, column.axis[top_index], hole)
-    else:
-        rim = _rim_points(mask_f, edges, sides, column.pixels[column.end] - column.pixels[0])
-    return TubeSighting(view.name, edges, sides, np.asarray(rim).reshape(-1, 2), edge_sigma_px=edge_sigma_px,
-                        rim_sigma_px=rim_sigma_px)
-
-
-def sightings_in_hole(views, masks: dict, boundaries: dict, hole: Hole, rack_top_z_m: float,
-                      edge_sigma_px: float = 0.7, rim_sigma_px: float = 1.0) -> list[TubeSighting]:
-    """Every view's sighting of the tube in `hole` with one top height for all of them: the height whose rim
-    circles lie best on the views' boundaries together (summed over the views that see the hole occupied), so
-    that a neighbour's rim that one view takes for this tube's is outvoted. masks and boundaries map view names
-    to H x W images."""
+def _sightings_along(views, masks: dict, boundaries: dict, depths: dict, hole: Hole, rack_top_z_m: float, foot,
+                     direction, radius_m: float, edge_sigma_px: float, rim_sigma_px: float) -> list[TubeSighting]:
+    """Every view's sighting of the tube standing along the axis line (foot, unit direction; base, m) with
+    one top for all views (see sightings_in_hole)."""
     looks = {}
     for view in views:
         mask_f = np.asarray(masks[view.name], dtype=np.float32)
-        column = _column(view, mask_f, hole, rack_top_z_m)
-        if column is not None:
-            looks[view.name] = (view, mask_f, column, _dilated(boundaries[view.name]))
+        look = _look(view, mask_f, depths.get(view.name), hole, rack_top_z_m, foot, direction)
+        if look is not None:
+            boundary = boundaries.get(view.name)
+            looks[view.name] = (mask_f, look, None if boundary is None else _dilated(boundary))
     if not looks:
         return [TubeSighting(view.name) for view in views]
-    length = len(next(iter(looks.values()))[2].axis)
-    total = np.zeros(length)
-    for view, _, column, boundary in looks.values():
-        candidates = _candidates(column)
-        total[candidates] += _rim_support(boundary, view, column.T_cam_base, column.axis[candidates], hole)
-    top_index = int(np.argmax(total))
+    tops = {name: _top_height(look, radius_m) for name, (_, look, _) in looks.items()}
+    chosen = _lowest_agreed([height for height, _ in tops.values()])
+    any_look = next(iter(looks.values()))[1]
+    top_index = int(np.clip(np.searchsorted(any_look.heights, chosen), 0, len(any_look.heights) - 1))
+    top_index = _refined_top(looks, hole, top_index)
     found = []
     for view in views:
         if view.name not in looks:
             found.append(TubeSighting(view.name))
             continue
-        _, mask_f, column, boundary = looks[view.name]
-        found.append(_sighting(view, mask_f, hole, column, top_index, boundary, edge_sigma_px, rim_sigma_px))
+        mask_f, look, boundary = looks[view.name]
+        edges, sides = _edges(view, mask_f, hole, look, min(top_index, look.end))
+        if boundary is not None:
+            rim = _rim_points_at(boundary, view, look.T_cam_base, look.axis[top_index], hole)
+        else:
+            rim = _rim_points(mask_f, edges, sides, look.pixels[look.end] - look.pixels[0])
+        height, sigma = tops[view.name]
+        found.append(TubeSighting(view.name, edges, sides, np.asarray(rim).reshape(-1, 2),
+                                  edge_sigma_px=edge_sigma_px, rim_sigma_px=rim_sigma_px,
+                                  top_height_m=float(hole.floor_centre_m[2] + height), top_height_sigma_m=sigma))
     return found
 
 
+def sightings_in_hole(views, masks: dict, boundaries: dict, hole: Hole, rack_top_z_m: float, depths: dict | None = None,
+                      axis_estimate=None, edge_sigma_px: float = 0.7,
+                      rim_sigma_px: float = 1.0) -> list[TubeSighting]:
+    """Every view's sighting of the tube in `hole`, with one top for all views. Each view follows the axis up
+    from the rack's top face while it is covered: glass in its mask or, with its depth (m), an opaque surface
+    near the axis (a cap). Where the covered run ends gives each view a top height. The chosen top is the lowest
+    height two views agree on, since a tube behind can only lengthen a silhouette, refined to where the rim
+    circles lie best on the views' boundaries. masks, boundaries and depths map view names to H x W images
+    (boundaries and depths may leave views out). The axis is the hole's upright one, or axis_estimate's
+    (foot, unit direction, radius; base, m) from an earlier fit."""
+    depths = depths or {}
+    if axis_estimate is None:
+        foot, direction, radius = hole.floor_centre_m, np.array([0.0, 0.0, 1.0]), float(np.mean(hole.radius_range_m))
+    else:
+        foot, direction, radius = axis_estimate
+    return _sightings_along(views, masks, boundaries, depths, hole, rack_top_z_m, np.asarray(foot, dtype=float),
+                            np.asarray(direction, dtype=float), radius, edge_sigma_px, rim_sigma_px)
+
+
 def sighting_from_cues(view: View, mask: np.ndarray, hole: Hole, rack_top_z_m: float,
-                       boundary_probability: np.ndarray | None = None, edge_sigma_px: float = 0.7,
-                       rim_sigma_px: float = 1.0) -> TubeSighting:
-    """The side-edge and rim points of the tube standing in `hole` as this view's cues show it (rack_top_z_m:
-    the height of the rack's top face in the base frame); an empty sighting when the hole looks empty or its
-    silhouette has no end in the image. With the occlusion-boundary probability (H x W in [0, 1]) the top is
-    where a rim circle lies best on the boundaries up to the silhouette's end (a tube behind can continue the
-    mask past this one's top), and the rim points are the boundary's peaks around it; `sightings_in_hole` makes
-    that choice over several views at once."""
-    mask_f = np.asarray(mask, dtype=np.float32)
-    column = _column(view, mask_f, hole, rack_top_z_m)
-    if column is None:
-        return TubeSighting(view.name)
-    boundary, top_index = None, column.end
-    if boundary_probability is not None:
-        boundary = _dilated(boundary_probability)
-        candidates = _candidates(column)
-        top_index = int(candidates[np.argmax(_rim_support(boundary, view, column.T_cam_base,
-                                                          column.axis[candidates], hole))])
-    return _sighting(view, mask_f, hole, column, top_index, boundary, edge_sigma_px, rim_sigma_px)
+                       boundary_probability: np.ndarray | None = None, depth_m: np.ndarray | None = None,
+                       edge_sigma_px: float = 0.7, rim_sigma_px: float = 1.0) -> TubeSighting:
+    """The sighting of the tube standing in `hole` that one view's cues show (rack_top_z_m: the height of the
+    rack's top face in the base frame); an empty sighting when the hole looks empty or its silhouette has no end
+    in the image. The single-view case of sightings_in_hole."""
+    boundaries = {} if boundary_probability is None else {view.name: boundary_probability}
+    depths = {} if depth_m is None else {view.name: depth_m}
+    return sightings_in_hole([view], {view.name: mask}, boundaries, hole, rack_top_z_m, depths,
+                             edge_sigma_px=edge_sigma_px, rim_sigma_px=rim_sigma_px)[0]
