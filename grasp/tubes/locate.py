@@ -8,7 +8,7 @@ what its cues show: the transparency mask, the occlusion-boundary probability an
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -82,10 +82,13 @@ def locate_tubes(cues: list[ViewCues], rack, min_views: int | None = None) -> li
     needed = min_views if min_views is not None else min(2, len(cues))
     results = []
     for row, col, hole in rack_holes(rack):
-        estimate = None
+        estimate, empty = None, set()
         for _ in range(1 + REFITS):
             axis_estimate = None if estimate is None else _axis_line(estimate, hole)
             sightings = sightings_in_hole(views, masks, boundaries, hole, rack.top_z, depths, axis_estimate)
+            if estimate is None:  # emptiness is the hole's, seen up its own upright axis, not up a fit's
+                empty = {s.view for s in sightings if s.sees_empty}
+            sightings = [replace(s, sees_empty=s.view in empty) for s in sightings]
             start = None if estimate is None else _theta(estimate)
             fused = fuse_tube(views, sightings, hole, START_LENGTH_M, start=start, min_views=needed)
             if fused is None:

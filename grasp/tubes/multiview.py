@@ -65,8 +65,8 @@ class View:
 class TubeSighting:
     """What one view shows of the tube in one hole: side-edge points (n, 2 px) with their sides (n,: +1 right,
     -1 left of the axis, looking along the image's +u), rim points (m, 2 px), top-centre points from depth (k, 3;
-    base frame, m), the top's height where the view's silhouette ends (base z, m; None: not seen), and the
-    1-sigma of each kind (px, px, m, m)."""
+    base frame, m), the top's height where the view's silhouette ends (base z, m; None: not seen), the 1-sigma
+    of each kind (px, px, m, m), and whether the view sees the hole empty (its foot free of glass)."""
 
     view: str
     edge_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
@@ -78,6 +78,7 @@ class TubeSighting:
     depth_sigma_m: float = 0.003
     top_height_m: float | None = None
     top_height_sigma_m: float = 0.001
+    sees_empty: bool = False
 
     @property
     def residual_count(self) -> int:
@@ -260,11 +261,13 @@ def _initial(sightings: list, views: dict, hole: Hole, length_m: float) -> np.nd
 
 
 def fuse_tube(views, sightings, hole: Hole, length_m: float, start=None, min_views: int = 2,
-              min_weight: float = 0.5) -> TubeEstimate | None:
+              min_weight: float = 0.5, max_empty_views: int = 0) -> TubeEstimate | None:
     """The tube in one hole from its sightings in several views (views: View list; length_m: the tube length the
     start assumes, m). None when nothing was seen. `present` needs min_views views whose mean robust weight is at
-    least min_weight: an outline that only one view shows, or that the views place inconsistently, is no tube."""
+    least min_weight, and at most max_empty_views views that see the hole's foot free of glass: an outline that
+    only one view shows, that the views place inconsistently, or that a view sees through, is no tube."""
     views = {view.name: view for view in views}
+    seen_empty = sum(s.sees_empty for s in sightings)
     sightings = [s for s in sightings if s.count > 0]
     if not sightings:
         return None
@@ -292,7 +295,7 @@ def fuse_tube(views, sightings, hole: Hole, length_m: float, start=None, min_vie
         start_index += count
     horizontal = float(np.sqrt(np.linalg.eigvalsh(covariance[:2, :2]).max()))
     axis = _axis(theta[3:5])
-    present = sum(w >= min_weight for w in view_weights.values()) >= min_views
+    present = sum(w >= min_weight for w in view_weights.values()) >= min_views and seen_empty <= max_empty_views
     return TubeEstimate(theta[:3].copy(), axis, float(theta[5]), float(theta[2] - hole.floor_centre_m[2]),
                         covariance, horizontal, float(np.sqrt(covariance[2, 2])), view_weights, variance_factor,
                         present)

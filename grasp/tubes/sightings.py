@@ -27,6 +27,7 @@ HEIGHT_STEP_M = 0.0005
 MAX_HEIGHT_M = 0.17  # above the hole's floor
 OCCUPIED_SPAN_M = (0.003, 0.02)  # above the rack's top face
 MIN_OCCUPIED = 0.6
+MAX_EMPTY_GLASS = 0.1  # a seen lowest span with at most this share of glass shows an empty hole
 MASK_GAP_M = 0.002
 EDGE_STEP_M = 0.002
 MAX_EDGE_SEARCH_PX = 80
@@ -170,9 +171,13 @@ def _depth_classes(view: View, depth_m, pixels, axis, direction, reach_m: float,
     return near, (z > 0) & ~near & (z < axis_z - reach_m)
 
 
-def _look(view: View, mask_f: np.ndarray, depth_m, hole: Hole, rack_top_z_m: float, foot, direction) -> _Look | None:
-    """The view's look up the axis line from the rack's top face; None when the hole looks empty, is behind the
-    camera, or its covered run goes on out of the search (no seen end)."""
+EMPTY = "empty"  # a look that sees the axis's lowest span, unhidden, without glass
+
+
+def _look(view: View, mask_f: np.ndarray, depth_m, hole: Hole, rack_top_z_m: float, foot, direction):
+    """The view's look up the axis line from the rack's top face: EMPTY when it sees the lowest span free of
+    glass (no tube can stand there), None when it cannot tell (the span hidden or only partly covered, the axis
+    behind the camera, or the covered run going on out of the search), else a _Look."""
     T_cam_base = invert(view.T_base_cam)
     heights = np.arange(rack_top_z_m - hole.floor_centre_m[2], MAX_HEIGHT_M, HEIGHT_STEP_M)
     axis = foot + (heights / direction[2])[:, None] * direction
@@ -189,8 +194,10 @@ def _look(view: View, mask_f: np.ndarray, depth_m, hole: Hole, rack_top_z_m: flo
     above_top = heights - heights[0]
     low = np.flatnonzero((above_top > OCCUPIED_SPAN_M[0]) & (above_top < OCCUPIED_SPAN_M[1]))
     seen = low[~hidden[low]]
-    if len(seen) < MIN_OCCUPIED * len(low) or glass[seen].mean() < MIN_OCCUPIED:
+    if len(seen) < MIN_OCCUPIED * len(low):
         return None
+    if glass[seen].mean() < MIN_OCCUPIED:
+        return EMPTY if glass[seen].mean() <= MAX_EMPTY_GLASS else None
     gap = int(round(MASK_GAP_M / HEIGHT_STEP_M))
     end = int(low[-1])
     while end + 1 < len(on) and on[end + 1:end + 1 + gap].any():
@@ -268,15 +275,17 @@ def _sightings_along(views, masks: dict, boundaries: dict, depths: dict, hole: H
                      direction, radius_m: float, edge_sigma_px: float, rim_sigma_px: float) -> list[TubeSighting]:
     """Every view's sighting of the tube standing along the axis line (foot, unit direction; base, m) with
     one top for all views (see sightings_in_hole)."""
-    looks = {}
+    looks, empty = {}, set()
     for view in views:
         mask_f = np.asarray(masks[view.name], dtype=np.float32)
         look = _look(view, mask_f, depths.get(view.name), hole, rack_top_z_m, foot, direction)
-        if look is not None:
+        if look is EMPTY:
+            empty.add(view.name)
+        elif look is not None:
             boundary = boundaries.get(view.name)
             looks[view.name] = (mask_f, look, None if boundary is None else _dilated(boundary))
     if not looks:
-        return [TubeSighting(view.name) for view in views]
+        return [TubeSighting(view.name, sees_empty=view.name in empty) for view in views]
     tops = {name: _top_height(look, radius_m) for name, (_, look, _) in looks.items()}
     chosen = _lowest_agreed([height for height, _ in tops.values()])
     any_look = next(iter(looks.values()))[1]
@@ -285,7 +294,7 @@ def _sightings_along(views, masks: dict, boundaries: dict, depths: dict, hole: H
     found = []
     for view in views:
         if view.name not in looks:
-            found.append(TubeSighting(view.name))
+            found.append(TubeSighting(view.name, sees_empty=view.name in empty))
             continue
         mask_f, look, boundary = looks[view.name]
         edges, sides = _edges(view, mask_f, hole, look, min(top_index, look.end))
