@@ -8,7 +8,7 @@ what its cues show: the transparency mask, the occlusion-boundary probability an
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -32,12 +32,14 @@ class ViewCues:
 
 @dataclass(frozen=True)
 class HoleResult:
-    """One hole (row, col) of the rack: the fused tube when any view saw something there (else None)."""
+    """One hole (row, col) of the rack: the fused tube when any view saw something there (else None), and the
+    sightings it was fused from."""
 
     row: int
     col: int
     hole: Hole
     estimate: TubeEstimate | None
+    sightings: list = field(default_factory=list)
 
     @property
     def present(self) -> bool:
@@ -73,29 +75,34 @@ def rack_holes(rack) -> list[tuple[int, int, Hole]]:
 def locate_tubes(cues: list[ViewCues], rack, min_views: int | None = None) -> list[HoleResult]:
     """Every hole of `rack` (a RackLayout) from the views' cues: one fused estimate per hole that any view shows
     occupied. min_views: how many agreeing views make a tube present (default: 2, or 1 with a single view)."""
+    return [locate_hole(cues, rack, row, col, min_views) for row, col, _ in rack_holes(rack)]
+
+
+def locate_hole(cues: list[ViewCues], rack, row: int, col: int, min_views: int | None = None) -> HoleResult:
+    """The tube in hole (row, col) of `rack` from the views' cues (see locate_tubes). The sightings are read up
+    the hole's upright axis, fused, then read again along the fitted axis and fused from there; a view that sees
+    the hole's foot free of glass on the first reading makes the hole empty."""
     if not cues:
-        raise ValueError("locate_tubes needs at least one view")
+        raise ValueError("locating a tube needs at least one view")
     views = [c.view for c in cues]
     masks = {c.view.name: c.mask for c in cues}
     boundaries = {c.view.name: c.boundary for c in cues if c.boundary is not None}
     depths = {c.view.name: c.depth_m for c in cues if c.depth_m is not None}
     needed = min_views if min_views is not None else min(2, len(cues))
-    results = []
-    for row, col, hole in rack_holes(rack):
-        estimate, empty = None, set()
-        for _ in range(1 + REFITS):
-            axis_estimate = None if estimate is None else _axis_line(estimate, hole)
-            sightings = sightings_in_hole(views, masks, boundaries, hole, rack.top_z, depths, axis_estimate)
-            if estimate is None:  # emptiness is the hole's, seen up its own upright axis, not up a fit's
-                empty = {s.view for s in sightings if s.sees_empty}
-            sightings = [replace(s, sees_empty=s.view in empty) for s in sightings]
-            start = None if estimate is None else _theta(estimate)
-            fused = fuse_tube(views, sightings, hole, START_LENGTH_M, start=start, min_views=needed)
-            if fused is None:
-                break
-            estimate = fused
-        results.append(HoleResult(row, col, hole, estimate))
-    return results
+    hole = dict(((r, c), h) for r, c, h in rack_holes(rack))[(row, col)]
+    estimate, empty = None, set()
+    for _ in range(1 + REFITS):
+        axis_estimate = None if estimate is None else _axis_line(estimate, hole)
+        sightings = sightings_in_hole(views, masks, boundaries, hole, rack.top_z, depths, axis_estimate)
+        if estimate is None:  # emptiness is the hole's, seen up its own upright axis, not up a fit's
+            empty = {s.view for s in sightings if s.sees_empty}
+        sightings = [replace(s, sees_empty=s.view in empty) for s in sightings]
+        start = None if estimate is None else _theta(estimate)
+        fused = fuse_tube(views, sightings, hole, START_LENGTH_M, start=start, min_views=needed)
+        if fused is None:
+            break
+        estimate = fused
+    return HoleResult(row, col, hole, estimate, sightings)
 
 
 def _axis_line(estimate: TubeEstimate, hole: Hole) -> tuple:
