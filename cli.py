@@ -885,8 +885,34 @@ def cmd_tube_top(args) -> int:
     return 0
 
 
+def cmd_locate_tubes(args) -> int:
+    import numpy as np
+
+    from grasp.tubes.recorded_views import locate_in_recorded_views
+
+    located = locate_in_recorded_views(args.frames, args.intrinsics, args.handeye, args.layout, args.method)
+    if args.json:
+        print(json.dumps(located.as_dict(), indent=2))
+        return 0
+    present = [h for h in located.holes if h.present]
+    unsure = sum(h.estimate is not None and not h.present for h in located.holes)
+    print(f"views {', '.join(located.views)} ({located.method} cues): {len(present)} of {len(located.holes)} holes "
+          f"hold a tube (top centre in the base frame):")
+    print(f"{'row':>4}{'col':>4}{'x mm':>9}{'y mm':>9}{'z mm':>9}{'sigma h mm':>12}{'sigma v mm':>12}"
+          f"{'tilt deg':>10}  views (weight)")
+    for hole in present:
+        e = hole.estimate
+        x, y, z = e.top_m * 1000
+        weights = ", ".join(f"{name} {weight:.2f}" for name, weight in e.view_weights.items())
+        print(f"{hole.row:4d}{hole.col:4d}{x:9.1f}{y:9.1f}{z:9.1f}{e.sigma_horizontal_m * 1000:12.2f}"
+              f"{e.sigma_vertical_m * 1000:12.2f}{np.degrees(e.tilt_rad):10.1f}  {weights}")
+    print(f"{len(located.holes) - len(present)} empty holes ({unsure} of them with an outline too few views agree on)")
+    return 0
+
+
 def add_perception_commands(commands) -> None:
-    """`grasp complete`, `grasp eval-depth`, `grasp tube-scenes`, `grasp tube-top` (transparent-tube perception)."""
+    """`grasp complete`, `grasp eval-depth`, `grasp tube-scenes`, `grasp tube-top`, `grasp locate-tubes`
+    (transparent-tube perception)."""
     from grasp.depth.method_names import METHOD_NAMES
 
     complete = commands.add_parser("complete", help="complete raw depth over transparent objects (learned cues when "
@@ -955,6 +981,20 @@ def add_perception_commands(commands) -> None:
                           "tube_radius_range_m]): search the tops over its holes")
     tube_top.add_argument("--json", action="store_true")
     tube_top.set_defaults(func=cmd_tube_top)
+
+    locate = commands.add_parser("locate-tubes", help="every hole of the source rack from recorded views with their "
+                                 "poses: which hold a tube, and its fused top")
+    locate.add_argument("--frames", required=True, help="folder of recorded views (images/, depth/, frames.yaml "
+                        "with each view's q_rad, T_base_ee or flange_pose)")
+    locate.add_argument("--intrinsics", required=True, help="camera.yaml (or ClearGrasp camera_intrinsics.yaml)")
+    locate.add_argument("--handeye", required=True, help="handeye.yaml (eye-in-hand)")
+    locate.add_argument("--layout", help="cell layout YAML whose source rack is searched (default: layout.yaml in "
+                        "--frames)")
+    locate.add_argument("--method", choices=("learned", "geometric"),
+                        help="the cues' method (default: learned when data/models/cues.onnx is present, else "
+                        "geometric)")
+    locate.add_argument("--json", action="store_true", help="print {method, views, holes}")
+    locate.set_defaults(func=cmd_locate_tubes)
 
 
 def _robot_envelope(args):

@@ -86,6 +86,14 @@ def non_negative_int(text: str) -> int:
 seed = non_negative_int
 
 
+def view_count(text: str) -> str:
+    """`auto` or a positive integer (how many views a pick may take), as text."""
+    if text == "auto":
+        return text
+    value = _integer(text)
+    return str(_refuse_unless(value >= 1, value, text, "auto or a positive integer"))
+
+
 def in_range(low: float, high: float, integer: bool = False, unit: str = ""):
     """A type for a number (or integer) in [low, high]; `unit` is named in the error."""
     suffix = f" {unit}" if unit else ""

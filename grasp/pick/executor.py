@@ -8,7 +8,7 @@ stop is a PickFailed with a cause; the record carries it.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +26,8 @@ from grasp.pick import execute
 from grasp.pick.capture import GRAB_TIMEOUT_S, capture_at_rest
 from grasp.pick.errors import PickFailed
 from grasp.pick.layout import CellLayout, layout_from_world, read_layout
-from grasp.pick.perception import completion_method, nearest_first, perceive
+from grasp.pick import more_views
+from grasp.pick.perception import complete_frame, completion_method, nearest_first, perceive
 from grasp.pick.planning import (envelope_limits, escape_upwards, furniture_scene, pick_scene, placed_tube, plan_pick,
                                  plan_to_flange, viewing_pose, VIEW_TILTS_RAD)
 from grasp.pick.record import append_record, write_pick_png
@@ -44,8 +45,9 @@ class PickRequest:
     index), destination slot (row, col; None: the first free one), completion method, dry run, output paths, and
     the layout file (None: from the simulated cell's world port), the verification record (None: beside the
     hand-eye file), the naive stop-at-every-waypoint executor instead of servoJ streams, the robot's connect
-    timeout (s), and the samples per pixel of path-traced colour frames from the simulated cell's camera (0: its
-    fast shading; the learned cues are measured on path-traced frames)."""
+    timeout (s), the samples per pixel of path-traced colour frames from the simulated cell's camera (0: its
+    fast shading; the learned cues are measured on path-traced frames), and how many views the target's top is
+    fused from ("auto": up to more_views.MAX_VIEWS, stopping when it is sure enough; "N": at most N)."""
 
     robot_host: str
     gripper_host: str
@@ -63,6 +65,7 @@ class PickRequest:
     naive: bool = False
     connect_timeout_s: float = 20.0
     photoreal_spp: int = 0
+    views: str = "1"
 
 
 @dataclass
@@ -232,6 +235,63 @@ def _perceive(session: PickSession, capture, truth, timings: dict):
     return perception
 
 
+def _views_budget(views: str) -> int:
+    """The most views a pick takes: --views auto or N."""
+    return more_views.MAX_VIEWS if views == "auto" else int(views)
+
+
+def _look_again(session: PickSession, perception, capture, timings: dict):
+    """Fuse the first target's top over more views (see grasp.pick.more_views): each next view is the reachable
+    candidate pose that shrinks the target's top sigma most, until the goal or the budget. Returns the perception
+    with the target's top replaced by the fused one (or, when the views do not confirm a tube there, the target
+    turned into an obstacle), the joint angles after the last view (rad), and the log of the looking."""
+    clock = time.perf_counter()
+    rack = session.layout.source
+    target = _candidates(session, perception.tubes, capture.q_rad)[0]
+    row, col = more_views.nearest_hole(rack, target.top_base_m)
+
+    def view_of(name: str, q_rad, frame):
+        return more_views.capture_view(name, session.intrinsics, _flange_pose(session.kinematics, q_rad),
+                                       session.T_ee_cam, session.sigma_t, session.sigma_r, frame)
+
+    cues = [more_views.view_cues(view_of("first", capture.q_rad, capture.frame), perception.cues,
+                                 perception.depth_m)]
+    log = more_views.LookLog(views=[{"name": "first", "q_rad": [round(float(v), 6) for v in capture.q_rad]}])
+    result = more_views.fuse_target(cues, rack, row, col)
+    log.fused.append(more_views.fused_entry(result, 1))
+    candidates = more_views.candidate_poses(rack, session.T_ee_cam)
+    q_now, budget = np.asarray(capture.q_rad), _views_budget(session.request.views)
+    scene = furniture_scene(session.layout, session.placed)
+    while len(cues) < budget and not more_views.goal_met(result):
+        ranked = more_views.ranked_candidates(result, cues, candidates, session.intrinsics, session.T_ee_cam,
+                                              session.sigma_t, session.sigma_r)
+        for name, T_base_ee, _ in ranked:
+            motion = plan_to_flange(scene, session.kinematics, q_now, T_base_ee, session.motion_limits)
+            if motion.ok:
+                break
+            log.skipped.append({"name": name, "reason": motion.reason})
+            candidates = [c for c in candidates if c[0] != name]
+        else:
+            break
+        _move(session, motion, "view", timings)
+        extra, _, truth = _capture(session, timings)
+        depth, extra_cues = complete_frame(session.method, extra.frame.rgb, extra.frame.depth_m, session.intrinsics,
+                                           truth)
+        q_now = np.asarray(extra.q_rad)
+        cues.append(more_views.view_cues(view_of(name, extra.q_rad, extra.frame), extra_cues, depth))
+        log.views.append({"name": name, "q_rad": [round(float(v), 6) for v in extra.q_rad]})
+        result = more_views.fuse_target(cues, rack, row, col)
+        log.fused.append(more_views.fused_entry(result, len(cues)))
+    timings["more_views"] = time.perf_counter() - clock
+    tubes = [t for t in perception.tubes if t is not target]
+    if not result.present:
+        return replace(perception, tubes=tubes, uncertain=[*perception.uncertain, target]), q_now, log.as_dict()
+    e = result.estimate
+    fused = replace(target, top_base_m=e.top_m.copy(), sigma_base_m=np.sqrt(np.diag(e.covariance)[:3]),
+                    sigma_xy_m=e.sigma_horizontal_m, top=replace(target.top, height_sigma_m=e.sigma_vertical_m))
+    return replace(perception, tubes=[fused, *tubes]), q_now, log.as_dict()
+
+
 def _candidates(session: PickSession, tubes, q_capture) -> list:
     """The tubes to try, in order: the one asked for, or all by distance from the TCP at capture."""
     choice = session.request.tube
@@ -258,13 +318,14 @@ def _free_slot(session: PickSession) -> tuple:
     raise PickFailed("unreachable", "every destination slot is already filled")
 
 
-def _plan(session: PickSession, perception, q_start, timings: dict):
-    """The first candidate tube with a full grasp-and-place plan; PickFailed(unreachable) naming why none has."""
+def _plan(session: PickSession, perception, q_start, timings: dict, q_capture=None):
+    """The first candidate tube (ordered from the TCP at q_capture, default q_start) with a full grasp-and-place
+    plan from q_start; PickFailed(unreachable) naming why none has."""
     clock = time.perf_counter()
     scene = pick_scene(session.layout, perception.obstacles, session.placed)
     slot = _free_slot(session)
     reasons = []
-    for tube in _candidates(session, perception.tubes, q_start):
+    for tube in _candidates(session, perception.tubes, q_start if q_capture is None else q_capture):
         plan, tried = plan_pick(scene, session.kinematics, session.layout, tube, q_start, slot,
                                 motion_limits=session.motion_limits)
         if plan is not None:
@@ -323,8 +384,12 @@ def pick_once(session: PickSession) -> dict:
             if unplanned is not None:  # nothing has moved since the view that left no plan: use both
                 perception = merge_views(unplanned, perception)
             q_start = capture.q_rad
+            if _views_budget(session.request.views) > 1 and perception.cues is not None \
+                    and not session.request.dry_run:
+                perception, q_start, looks = _look_again(session, perception, capture, timings)
+                record.setdefault("looks", []).append(looks)
             try:
-                plan = _plan(session, perception, q_start, timings)
+                plan = _plan(session, perception, q_start, timings, capture.q_rad)
             except PickFailed as exc:
                 if exc.cause != "unreachable" or last_view:
                     raise

@@ -55,14 +55,15 @@ def completion_method(name: str, options: CompletionOptions = CompletionOptions(
 @dataclass(frozen=True)
 class Perception:
     """What one frame gave: the completed depth (m), the trustworthy tubes in the base frame (the targets), the
-    stage times (s), and the tubes seen standing but not trustworthy enough to pick (silhouettes whose height the
-    view leaves uncertain; obstacles only)."""
+    stage times (s), the tubes seen standing but not trustworthy enough to pick (silhouettes whose height the
+    view leaves uncertain; obstacles only), and the method's cues of the frame (None for a method without)."""
 
     depth_m: np.ndarray
     tubes: list
     completion_s: float
     tops_s: float
     uncertain: list = field(default_factory=list)
+    cues: object = None
 
     @property
     def obstacles(self) -> list:
@@ -79,12 +80,8 @@ def perceive(method: Method, rgb, raw_depth, intrinsics: Intrinsics, T_base_ee, 
     when that is given too, else searched for in the depth; with a method's cues, also from the glass's
     silhouettes) and map the trustworthy ones (confidence >= the finder's minimum) to the base frame.
     PickFailed(not_detected) when the finder refuses or finds nothing trustworthy."""
-    frame = RgbdFrame("capture", rgb, np.asarray(raw_depth, dtype=np.float32), intrinsics, truth)
     clock = time.perf_counter()
-    cues_of_frame: dict = {}
-    depth = np.array(method.run(frame, cues_of_frame), dtype=np.float32)
-    # Depth the sensor could not have measured (the solver's unanchored regions run towards zero) is no depth.
-    depth[~(depth >= CompletionOptions.min_depth_m)] = 0.0
+    depth, cues = complete_frame(method, rgb, raw_depth, intrinsics, truth)
     completion_s = time.perf_counter() - clock
     clock = time.perf_counter()
     pose = None
@@ -92,7 +89,6 @@ def perceive(method: Method, rgb, raw_depth, intrinsics: Intrinsics, T_base_ee, 
         T_cam_base = np.linalg.inv(np.asarray(T_base_ee) @ np.asarray(T_ee_cam))
         pose = RackPose(T_cam_base @ np.asarray(T_base_rack), rack, 0)
     try:
-        cues = cues_of_frame.get(method.cues.name) if method.cues is not None else None
         tops = find_tube_tops(depth, intrinsics, tube_options, rack, cues=cues, rack_pose=pose)
     except TubeRefusal as exc:
         raise PickFailed("not_detected", f"no tube found ({method.name} depth): {exc}") from None
@@ -104,7 +100,18 @@ def perceive(method: Method, rgb, raw_depth, intrinsics: Intrinsics, T_base_ee, 
     if not tubes:
         raise PickFailed("not_detected", f"no tube found ({method.name} depth): no trustworthy tube top")
     return Perception(depth, tubes, completion_s, tops_s,
-                      [t for t in seen if t.confidence < tube_options.min_confidence])
+                      [t for t in seen if t.confidence < tube_options.min_confidence], cues)
+
+
+def complete_frame(method: Method, rgb, raw_depth, intrinsics: Intrinsics, truth: GroundTruth | None = None):
+    """The completed depth of a capture (m; values below the trusted range dropped to 0) and the method's cues
+    (None for a method without)."""
+    frame = RgbdFrame("capture", rgb, np.asarray(raw_depth, dtype=np.float32), intrinsics, truth)
+    cues_of_frame: dict = {}
+    depth = np.array(method.run(frame, cues_of_frame), dtype=np.float32)
+    # Depth the sensor could not have measured (the solver's unanchored regions run towards zero) is no depth.
+    depth[~(depth >= CompletionOptions.min_depth_m)] = 0.0
+    return depth, cues_of_frame.get(method.cues.name) if method.cues is not None else None
 
 
 def nearest_first(tubes: list[DetectedTube], point_xy) -> list[DetectedTube]:

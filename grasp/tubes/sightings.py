@@ -138,8 +138,9 @@ def _rim_points_at(boundary: np.ndarray, view: View, T_cam_base, top, hole: Hole
 @dataclass
 class _Look:
     """One view's look up an axis line: the heights above the hole's floor (m), their points (base, m) and
-    pixels, which of them are covered (glass in the mask, or an opaque surface near the axis in the depth, such as
-    a cap), the lowest span's indices, and the index where the covered run ends."""
+    pixels, which of them are opaque near the axis in the depth (a cap), the lowest span's indices, the index
+    where the covered run ends, and whether that end is seen (not the search's end or the image's edge: a tube
+    behind can carry a silhouette on out of the search)."""
 
     view: View
     T_cam_base: np.ndarray
@@ -149,6 +150,7 @@ class _Look:
     opaque: np.ndarray
     low: np.ndarray
     end: int
+    seen_end: bool
 
 
 def _depth_classes(view: View, depth_m, pixels, axis, direction, reach_m: float, min_z_m: float):
@@ -176,8 +178,8 @@ EMPTY = "empty"  # a look that sees the axis's lowest span, unhidden, without gl
 
 def _look(view: View, mask_f: np.ndarray, depth_m, hole: Hole, rack_top_z_m: float, foot, direction):
     """The view's look up the axis line from the rack's top face: EMPTY when it sees the lowest span free of
-    glass (no tube can stand there), None when it cannot tell (the span hidden or only partly covered, the axis
-    behind the camera, or the covered run going on out of the search), else a _Look."""
+    glass (no tube can stand there), None when it cannot tell (the span hidden or only partly covered, or the
+    axis behind the camera), else a _Look."""
     T_cam_base = invert(view.T_base_cam)
     heights = np.arange(rack_top_z_m - hole.floor_centre_m[2], MAX_HEIGHT_M, HEIGHT_STEP_M)
     axis = foot + (heights / direction[2])[:, None] * direction
@@ -204,9 +206,8 @@ def _look(view: View, mask_f: np.ndarray, depth_m, hole: Hole, rack_top_z_m: flo
         end += 1 + int(np.argmax(on[end + 1:end + 1 + gap]))
     h, w = mask_f.shape
     beyond = pixels[min(end + gap, len(pixels) - 1)]
-    if end + gap >= len(on) or not (0 <= beyond[0] < w and 0 <= beyond[1] < h):
-        return None
-    return _Look(view, T_cam_base, heights, axis, pixels, opaque, low, end)
+    seen_end = end + gap < len(on) and 0 <= beyond[0] < w and 0 <= beyond[1] < h
+    return _Look(view, T_cam_base, heights, axis, pixels, opaque, low, end, seen_end)
 
 
 def _top_height(look: _Look, radius_m: float) -> tuple[float, float]:
@@ -258,10 +259,10 @@ def _dilated(boundary_probability) -> np.ndarray:
     return cv2.dilate(np.asarray(boundary_probability, dtype=np.float32), kernel)
 
 
-def _refined_top(looks: dict, hole: Hole, top_index: int) -> int:
-    """The axis index near top_index (within TOP_REFINE_M) whose rim circle lies best on the views' boundaries
+def _refined_top(looks: dict, hole: Hole, top_index: int, reach_m: float) -> int:
+    """The axis index within reach_m of top_index whose rim circle lies best on the views' boundaries
     together."""
-    reach = int(round(TOP_REFINE_M / HEIGHT_STEP_M))
+    reach = int(round(reach_m / HEIGHT_STEP_M))
     any_look = next(iter(looks.values()))[1]
     candidates = np.arange(max(top_index - reach, 0), min(top_index + reach + 1, len(any_look.axis)))
     total = np.zeros(len(candidates))
@@ -286,11 +287,14 @@ def _sightings_along(views, masks: dict, boundaries: dict, depths: dict, hole: H
             looks[view.name] = (mask_f, look, None if boundary is None else _dilated(boundary))
     if not looks:
         return [TubeSighting(view.name, sees_empty=view.name in empty) for view in views]
-    tops = {name: _top_height(look, radius_m) for name, (_, look, _) in looks.items()}
-    chosen = _lowest_agreed([height for height, _ in tops.values()])
+    tops = {name: _top_height(look, radius_m) for name, (_, look, _) in looks.items() if look.seen_end}
     any_look = next(iter(looks.values()))[1]
-    top_index = int(np.clip(np.searchsorted(any_look.heights, chosen), 0, len(any_look.heights) - 1))
-    top_index = _refined_top(looks, hole, top_index)
+    if tops:
+        chosen = _lowest_agreed([height for height, _ in tops.values()])
+        top_index = int(np.clip(np.searchsorted(any_look.heights, chosen), 0, len(any_look.heights) - 1))
+        top_index = _refined_top(looks, hole, top_index, TOP_REFINE_M)
+    else:  # no view sees where its silhouette ends: the rim circles alone say
+        top_index = _refined_top(looks, hole, len(any_look.heights) // 2, MAX_HEIGHT_M)
     found = []
     for view in views:
         if view.name not in looks:
@@ -302,10 +306,11 @@ def _sightings_along(views, masks: dict, boundaries: dict, depths: dict, hole: H
             rim = _rim_points_at(boundary, view, look.T_cam_base, look.axis[top_index], hole)
         else:
             rim = _rim_points(mask_f, edges, sides, look.pixels[look.end] - look.pixels[0])
-        height, sigma = tops[view.name]
+        height, sigma = tops.get(view.name, (None, 1.0))
         found.append(TubeSighting(view.name, edges, sides, np.asarray(rim).reshape(-1, 2),
                                   edge_sigma_px=edge_sigma_px, rim_sigma_px=rim_sigma_px,
-                                  top_height_m=float(hole.floor_centre_m[2] + height), top_height_sigma_m=sigma))
+                                  top_height_m=None if height is None else float(hole.floor_centre_m[2] + height),
+                                  top_height_sigma_m=sigma))
     return found
 
 
