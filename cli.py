@@ -1247,7 +1247,7 @@ def _pick_request(args):
     return PickRequest(args.robot, args.gripper, args.camera, Path(args.intrinsics), Path(args.handeye), args.tube,
                        parse_slot(args.place) if args.place else None, args.method, args.dry_run, Path(args.log),
                        Path(args.png_dir) if args.png_dir else None, Path(args.layout) if args.layout else None,
-                       connect_timeout_s=args.timeout)
+                       connect_timeout_s=args.timeout, views=args.views)
 
 
 def _print_pick(record) -> None:
@@ -1329,6 +1329,9 @@ def add_pick_commands(commands) -> None:
     pick.add_argument("--log", default="out/pick/picks.jsonl", type=num.output_file, help="append-only JSON-lines log")
     pick.add_argument("--png-dir", default="out/pick", type=num.output_folder, help="folder for the per-pick PNG")
     pick.add_argument("--timeout", type=num.positive, default=20.0, help="robot connect timeout in s (default 20)")
+    pick.add_argument("--views", type=num.view_count, default="1",
+                      help="views the target's top is fused from: N (at most N) or auto (at most 4, stopping when "
+                           "its 1-sigma is 0.3 mm across and 0.5 mm up); default 1")
     pick.add_argument("--json", action="store_true", help="print the pick record(s) as JSON")
     pick.set_defaults(func=cmd_pick)
     trials = commands.add_parser("trials", help="full picks in fresh randomised simulated cells: Table 4")
