@@ -243,8 +243,8 @@ def _views_budget(views: str) -> int:
 def _look_again(session: PickSession, perception, capture, timings: dict):
     """Fuse the first target's top over more views (see grasp.pick.more_views): each next view is the reachable
     candidate pose that shrinks the target's top sigma most, until the goal or the budget. Returns the perception
-    with the target's top replaced by the fused one (or, when the views do not confirm a tube there, the target
-    turned into an obstacle), the joint angles after the last view (rad), and the log of the looking."""
+    with the target's top replaced by the fused one (or, when the fusion does not confirm it, the target
+    left as the first view saw it), the joint angles after the last view (rad), and the log of the looking."""
     clock = time.perf_counter()
     rack = session.layout.source
     target = _candidates(session, perception.tubes, capture.q_rad)[0]
@@ -283,13 +283,14 @@ def _look_again(session: PickSession, perception, capture, timings: dict):
         result = more_views.fuse_target(cues, rack, row, col)
         log.fused.append(more_views.fused_entry(result, len(cues)))
     timings["more_views"] = time.perf_counter() - clock
-    tubes = [t for t in perception.tubes if t is not target]
-    if not result.present:
-        return replace(perception, tubes=tubes, uncertain=[*perception.uncertain, target]), q_now, log.as_dict()
+    looks = {**log.as_dict(), "first_view_top_base_m": [round(float(v), 5) for v in target.top_base_m]}
+    looks["used"] = more_views.confirms(result, target)
+    if not looks["used"]:  # the views do not confirm the first view's tube: it stays as the first view saw it
+        return perception, q_now, looks
     e = result.estimate
     fused = replace(target, top_base_m=e.top_m.copy(), sigma_base_m=np.sqrt(np.diag(e.covariance)[:3]),
                     sigma_xy_m=e.sigma_horizontal_m, top=replace(target.top, height_sigma_m=e.sigma_vertical_m))
-    return replace(perception, tubes=[fused, *tubes]), q_now, log.as_dict()
+    return replace(perception, tubes=[fused, *[t for t in perception.tubes if t is not target]]), q_now, looks
 
 
 def _candidates(session: PickSession, tubes, q_capture) -> list:

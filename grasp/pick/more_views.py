@@ -26,6 +26,7 @@ ROBOT_REPEATABILITY_M, ROBOT_REPEATABILITY_RAD = 1e-4, 1e-4  # a UR5's pose repe
 CANDIDATE_DISTANCE_M = 0.36  # camera to the rack's top centre
 CANDIDATE_ELEVATIONS_RAD = (np.radians(55.0), np.radians(70.0))
 CANDIDATE_AZIMUTHS_RAD = tuple(np.radians(np.arange(0.0, 360.0, 45.0)))
+AGREEMENT_SIGMAS = 3.0  # a fused top further than this from the first view's detection does not replace it
 PREDICTED_VISIBLE_M = 0.03  # how much of the target's outline a further view is predicted to see
 
 
@@ -136,6 +137,15 @@ def fused_entry(result: HoleResult, views: int) -> dict:
                       "sigma_horizontal_m": round(result.estimate.sigma_horizontal_m, 6),
                       "sigma_vertical_m": round(result.estimate.sigma_vertical_m, 6)})
     return entry
+
+
+def confirms(result: HoleResult, detected) -> bool:
+    """Whether the fused top is present and agrees with the first view's detection (a DetectedTube) within
+    AGREEMENT_SIGMAS of their combined 1-sigmas, per base axis: then it replaces the detection."""
+    if not result.present:
+        return False
+    sigma = np.sqrt(np.diag(result.estimate.covariance)[:3] + np.square(detected.sigma_base_m))
+    return bool(np.all(np.abs(result.estimate.top_m - detected.top_base_m) <= AGREEMENT_SIGMAS * sigma))
 
 
 def fuse_target(cues: list[ViewCues], rack: RackLayout, row: int, col: int) -> HoleResult:
