@@ -254,7 +254,7 @@ def _look_again(session: PickSession, perception, capture, timings: dict):
         return more_views.capture_view(name, session.intrinsics, _flange_pose(session.kinematics, q_rad),
                                        session.T_ee_cam, session.sigma_t, session.sigma_r, frame)
 
-    cues = [more_views.view_cues(view_of("first", capture.q_rad, capture.frame), perception.cues,
+    cues = [more_views.cues_of_view(view_of("first", capture.q_rad, capture.frame), perception.cues,
                                  perception.depth_m)]
     log = more_views.LookLog(views=[{"name": "first", "q_rad": [round(float(v), 6) for v in capture.q_rad]}])
     result = more_views.fuse_target(cues, rack, row, col)
@@ -278,7 +278,7 @@ def _look_again(session: PickSession, perception, capture, timings: dict):
         depth, extra_cues = complete_frame(session.method, extra.frame.rgb, extra.frame.depth_m, session.intrinsics,
                                            truth)
         q_now = np.asarray(extra.q_rad)
-        cues.append(more_views.view_cues(view_of(name, extra.q_rad, extra.frame), extra_cues, depth))
+        cues.append(more_views.cues_of_view(view_of(name, extra.q_rad, extra.frame), extra_cues, depth))
         log.views.append({"name": name, "q_rad": [round(float(v), 6) for v in extra.q_rad]})
         result = more_views.fuse_target(cues, rack, row, col)
         log.fused.append(more_views.fused_entry(result, len(cues)))

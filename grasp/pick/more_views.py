@@ -63,7 +63,7 @@ def capture_view(name: str, intrinsics, T_base_ee, T_ee_cam, sigma_translation_m
                 ROBOT_REPEATABILITY_RAD, frame)
 
 
-def view_cues(view: View, cues, depth_m) -> ViewCues:
+def cues_of_view(view: View, cues, depth_m) -> ViewCues:
     """The fusion's input from a view and its cues (grasp.depth.cues.Cues) and completed depth (m)."""
     return ViewCues(view, np.asarray(cues.mask, dtype=np.float32), np.asarray(cues.boundary_probability,
                                                                              dtype=np.float32),

@@ -22,6 +22,7 @@ from grasp.depth.method_names import PICK_METHODS  # noqa: F401 - the names, kep
 from grasp.depth.pipeline import CompletionOptions
 from grasp.pick.errors import PickFailed
 from grasp.pick.mapping import DetectedTube, tops_in_base
+from grasp.tubes.locate import completed_with_cues
 from grasp.tubes.rack import RackDescription, RackPose
 from grasp.tubes.tops import TubeRefusal, TubeTopOptions, find_tube_tops
 
@@ -106,12 +107,8 @@ def perceive(method: Method, rgb, raw_depth, intrinsics: Intrinsics, T_base_ee, 
 def complete_frame(method: Method, rgb, raw_depth, intrinsics: Intrinsics, truth: GroundTruth | None = None):
     """The completed depth of a capture (m; values below the trusted range dropped to 0) and the method's cues
     (None for a method without)."""
-    frame = RgbdFrame("capture", rgb, np.asarray(raw_depth, dtype=np.float32), intrinsics, truth)
-    cues_of_frame: dict = {}
-    depth = np.array(method.run(frame, cues_of_frame), dtype=np.float32)
-    # Depth the sensor could not have measured (the solver's unanchored regions run towards zero) is no depth.
-    depth[~(depth >= CompletionOptions.min_depth_m)] = 0.0
-    return depth, cues_of_frame.get(method.cues.name) if method.cues is not None else None
+    return completed_with_cues(method, RgbdFrame("capture", rgb, np.asarray(raw_depth, dtype=np.float32),
+                                                 intrinsics, truth))
 
 
 def nearest_first(tubes: list[DetectedTube], point_xy) -> list[DetectedTube]:

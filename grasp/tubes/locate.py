@@ -12,9 +12,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from grasp.depth.pipeline import CompletionOptions
 from grasp.tubes.multiview import Hole, TubeEstimate, View, fuse_tube
 from grasp.tubes.sightings import sightings_in_hole
 
+MIN_DEPTH_M = CompletionOptions.min_depth_m
 START_LENGTH_M = 0.1  # the tube length a fit starts from before its sightings say more
 REFITS = 1  # after the first fit along the hole's upright axis, the sightings are read again along the fitted one
 
@@ -117,14 +119,22 @@ def _theta(estimate: TubeEstimate) -> np.ndarray:
                      estimate.radius_m])
 
 
-def view_cues(method, view: View, frame) -> ViewCues:
-    """One view's cues from its capture (a grasp.depth.frames.RgbdFrame): the completion `method` (a
-    grasp.depth.evaluate.Method with a cue provider) run on the frame gives the transparency mask, the
-    occlusion-boundary probability and the completed depth (m; 0 below the method's trusted range)."""
-    if method.cues is None:
-        raise ValueError(f"method {method.name} has no cues: tubes are located from a mask and boundaries")
+def completed_with_cues(method, frame) -> tuple[np.ndarray, object]:
+    """The completed depth of a frame (a grasp.depth.frames.RgbdFrame) by a completion `method` (a
+    grasp.depth.evaluate.Method; m, 0 below the trusted range: the solver's unanchored regions run towards zero)
+    and the method's cues (grasp.depth.cues.Cues; None for a method without)."""
     cache: dict = {}
     depth = np.array(method.run(frame, cache), dtype=np.float32)
-    depth[~(depth >= method.options.min_depth_m)] = 0.0  # the solver's unanchored regions run towards zero
-    cues = cache[method.cues.name]
-    return ViewCues(view, cues.mask, cues.boundary_probability, depth)
+    depth[~(depth >= MIN_DEPTH_M)] = 0.0
+    return depth, cache.get(method.cues.name) if method.cues is not None else None
+
+
+def view_cues(method, view: View, frame) -> ViewCues:
+    """One view's cues from its capture (a grasp.depth.frames.RgbdFrame): the completion `method` (with a cue
+    provider) run on the frame gives the transparency mask, the occlusion-boundary probability and the completed
+    depth (m)."""
+    if method.cues is None:
+        raise ValueError(f"method {method.name} has no cues: tubes are located from a mask and boundaries")
+    depth, cues = completed_with_cues(method, frame)
+    return ViewCues(view, np.asarray(cues.mask, dtype=np.float32),
+                    np.asarray(cues.boundary_probability, dtype=np.float32), depth)
