@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calib.validation.pipeline import run_verification
-from conftest import SAMPLE_BOARDS, assert_clean_input_error, run_cli
+from conftest import assert_clean_input_error, run_cli
 from grasp.pick.record import read_records
+from grasp.pick.trial_calibration import calibrate_for_mount
 from sim.cell.launch import start_cell_process
 from sim.cell.world_client import WorldClient
 
@@ -21,12 +21,13 @@ def cell():
         yield process.host
 
 
-@pytest.fixture()
-def verified(cell_copy):
-    camera, handeye = cell_copy
-    run = run_verification("validate", camera, handeye, SAMPLE_BOARDS / "validation" / "ok" / "poses.yaml",
-                           SAMPLE_BOARDS / "validation" / "ok" / "images")
-    assert run.result.passed
+@pytest.fixture(scope="module")
+def verified(cell, sample_camera_file, tmp_path_factory):
+    """camera.yaml and a hand-eye calibrated and verified for this cell's own camera mount, as a trial's."""
+    with WorldClient(cell) as world:
+        true_mount = np.array(world.world()["T_ee_cam_true"])
+    camera, handeye, summary = calibrate_for_mount(true_mount, sample_camera_file, tmp_path_factory.mktemp("cal"), 3)
+    assert summary["verified"]
     return camera, handeye
 
 
@@ -51,11 +52,14 @@ def test_more_views_are_taken_logged_and_used_only_when_they_confirm_the_first(c
         assert names[0] == "first" and len(set(names)) == len(names) and 2 <= len(names) <= 3
         assert len(looks["fused"]) == len(names)
         chosen = np.array(attempt["tube"]["top_base_m"])
-        if looks["used"]:  # the fused top replaced the first view's: the pick went for it
+        went_for_target = attempt["tube"]["index"] == looks["target_index"]
+        if looks["used"]:  # the fused top replaced the first view's: the pick tried it first
             assert looks["fused"][-1]["present"]
-            assert np.allclose(chosen, looks["fused"][-1]["top_base_m"], atol=1e-5)
-        else:  # not confirmed: the first view's detection is left as it was
-            assert not np.allclose(chosen, looks["fused"][-1].get("top_base_m", chosen + 1), atol=1e-5)
+            assert np.linalg.norm(true_tops - looks["fused"][-1]["top_base_m"], axis=1).min() < 0.003
+            if went_for_target:
+                assert np.allclose(chosen, looks["fused"][-1]["top_base_m"], atol=1e-5)
+        elif went_for_target:  # not confirmed: the first view's detection was left as it was
+            assert np.allclose(chosen, looks["first_view_top_base_m"], atol=1e-5)
         assert "more_views" in attempt["timings_s"]
 
 @pytest.mark.parametrize("value", ["0", "-2", "many"])

@@ -283,7 +283,8 @@ def _look_again(session: PickSession, perception, capture, timings: dict):
         result = more_views.fuse_target(cues, rack, row, col)
         log.fused.append(more_views.fused_entry(result, len(cues)))
     timings["more_views"] = time.perf_counter() - clock
-    looks = {**log.as_dict(), "first_view_top_base_m": [round(float(v), 5) for v in target.top_base_m]}
+    looks = {**log.as_dict(), "target_index": target.index,
+             "first_view_top_base_m": [round(float(v), 5) for v in target.top_base_m]}
     looks["used"] = more_views.confirms(result, target)
     if not looks["used"]:  # the views do not confirm the first view's tube: it stays as the first view saw it
         return perception, q_now, looks
@@ -319,14 +320,17 @@ def _free_slot(session: PickSession) -> tuple:
     raise PickFailed("unreachable", "every destination slot is already filled")
 
 
-def _plan(session: PickSession, perception, q_start, timings: dict, q_capture=None):
-    """The first candidate tube (ordered from the TCP at q_capture, default q_start) with a full grasp-and-place
-    plan from q_start; PickFailed(unreachable) naming why none has."""
+def _plan(session: PickSession, perception, q_start, timings: dict, q_capture=None, first=None):
+    """The first candidate tube (`first` when given, then the others ordered from the TCP at q_capture, default
+    q_start) with a full grasp-and-place plan from q_start; PickFailed(unreachable) naming why none has."""
     clock = time.perf_counter()
     scene = pick_scene(session.layout, perception.obstacles, session.placed)
     slot = _free_slot(session)
     reasons = []
-    for tube in _candidates(session, perception.tubes, q_start if q_capture is None else q_capture):
+    candidates = _candidates(session, perception.tubes, q_start if q_capture is None else q_capture)
+    if first is not None:
+        candidates = [first, *[t for t in candidates if t is not first]]
+    for tube in candidates:
         plan, tried = plan_pick(scene, session.kinematics, session.layout, tube, q_start, slot,
                                 motion_limits=session.motion_limits)
         if plan is not None:
@@ -384,13 +388,14 @@ def pick_once(session: PickSession) -> dict:
             perception = _perceive(session, capture, truth, timings)
             if unplanned is not None:  # nothing has moved since the view that left no plan: use both
                 perception = merge_views(unplanned, perception)
-            q_start = capture.q_rad
+            q_start, target = capture.q_rad, None
             if _views_budget(session.request.views) > 1 and perception.cues is not None \
                     and not session.request.dry_run:
                 perception, q_start, looks = _look_again(session, perception, capture, timings)
                 record.setdefault("looks", []).append(looks)
+                target = perception.tubes[0] if looks["used"] else None
             try:
-                plan = _plan(session, perception, q_start, timings, capture.q_rad)
+                plan = _plan(session, perception, q_start, timings, capture.q_rad, target)
             except PickFailed as exc:
                 if exc.cause != "unreachable" or last_view:
                     raise
