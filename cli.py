@@ -810,9 +810,10 @@ def cmd_render_scenes(args) -> int:
     if len(mix) != 3 or not all(0 <= v <= 1 for v in mix) or abs(sum(mix) - 1) > 1e-6:
         raise InputError(f"--mix must be three odds that add up to 1, e.g. 0.5,0.15,0.35 (got {args.mix!r})")
     written = render_scenes(args.out, args.count, args.seed, args.jobs, (width, height), args.spp, args.start,
-                            progress, mix)
-    print(f"wrote {len(written)} photoreal frames ({width}x{height} px, {args.spp} spp, seed {args.seed}) to "
-          f"{args.out}; {args.count - len(written)} were already there")
+                            progress, mix, args.views, args.denoise)
+    what = "photoreal frames" if args.views == 1 else f"rack scenes of {args.views} views"
+    print(f"wrote {len(written)} {what} ({width}x{height} px, {args.spp} spp{', denoised' if args.denoise else ''}, "
+          f"seed {args.seed}) to {args.out}; {args.count - len(written)} were already there")
     return 0
 
 
@@ -957,6 +958,11 @@ def add_perception_commands(commands) -> None:
     photoreal.add_argument("--spp", type=num.positive_int, default=48, help="path-tracing samples per pixel")
     photoreal.add_argument("--size", default="320x240", help="image size WIDTHxHEIGHT (D435i intrinsics scaled)")
     photoreal.add_argument("--mix", default="0.75,0.25,0", help="odds of rack, upright-glassware and tabletop scenes")
+    photoreal.add_argument("--views", type=num.positive_int, default=1,
+                           help="camera poses per scene; above 1 rack scenes only, each view a frame P-vK and "
+                                "the world-frame truth in P-scene.yaml")
+    photoreal.add_argument("--denoise", action="store_true",
+                           help="denoise the path-traced image (Open Image Denoise, pyoidn; the render extra)")
     photoreal.set_defaults(func=cmd_render_scenes)
 
     training = commands.add_parser("train-cues", help="train the cue network on rendered frames (needs the train "

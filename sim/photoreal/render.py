@@ -2,6 +2,12 @@
 else scalar_rgb) with the glass as a smooth or slightly rough dielectric, then the look of a D435i colour camera
 (optics blur, shot and read noise, gamma, JPEG in the writer).
 
+Denoised renders (Intel Open Image Denoise, pyoidn) are path-traced with a box pixel filter, whose pixels' noise is
+independent as the denoiser expects (behind the default Gaussian filter it takes the correlated noise for detail and
+leaves it), and denoised with the albedo and shading normal of the first hit as guides, rendered by Mitsuba's aov
+integrator on the same loaded scene; guides and denoiser add 0.3-0.5 s to a 320x240 frame. Without the guides the
+denoiser smooths the glass's thin rim highlights away.
+
 Mitsuba's camera looks along +z with +y up, so its frame is the OpenCV camera frame turned half a turn about z, and
 its principal-point offsets count the other way round: offset = (W/2 - cx - 0.5) / W (OpenCV pixel centres are at
 integer coordinates, Mitsuba's at +0.5; tests/test_photoreal_render.py checks a rendered ball against K).
@@ -15,12 +21,14 @@ import os
 import cv2
 import numpy as np
 
+from calib.errors import InputError
 from grasp.depth.camera import Intrinsics
 from sim.photoreal.scene import PhotorealScene
 
 LLVM_CANDIDATES = ("/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1", "/usr/lib/llvm-19/lib/libLLVM.so.19.1",
                    "/usr/lib/x86_64-linux-gnu/libLLVM-19.so")
 OPENCV_TO_MITSUBA = np.diag([-1.0, -1.0, 1.0, 1.0])
+GUIDES_INTEGRATOR = {"type": "aov", "aovs": "albedo:albedo,normal:sh_normal"}  # the denoiser's guide images
 
 
 def load_mitsuba(threads: int | None = None):
@@ -81,8 +89,10 @@ def _mesh(mi, part) -> "mi.Mesh":
     return shape
 
 
-def scene_dict(mi, scene: PhotorealScene, intrinsics: Intrinsics, spp: int, max_depth: int = 14) -> dict:
-    """The Mitsuba scene description of a photoreal scene seen through `intrinsics`."""
+def scene_dict(mi, scene: PhotorealScene, intrinsics: Intrinsics, spp: int, max_depth: int = 14,
+               pixel_filter: str = "gaussian") -> dict:
+    """The Mitsuba scene description of a photoreal scene seen through `intrinsics` (pixel_filter: the film's
+    reconstruction filter, 'gaussian' or 'box')."""
     width, height = intrinsics.width_px, intrinsics.height_px
     description = {
         "type": "scene",
@@ -93,7 +103,7 @@ def scene_dict(mi, scene: PhotorealScene, intrinsics: Intrinsics, spp: int, max_
                    "principal_point_offset_y": float((height / 2 - intrinsics.cy - 0.5) / height),
                    "near_clip": 0.01, "far_clip": 20.0,
                    "to_world": mi.ScalarTransform4f(scene.T_world_cam @ OPENCV_TO_MITSUBA),
-                   "film": {"type": "hdrfilm", "width": width, "height": height, "rfilter": {"type": "gaussian"},
+                   "film": {"type": "hdrfilm", "width": width, "height": height, "rfilter": {"type": pixel_filter},
                             "pixel_format": "rgb"},
                    "sampler": {"type": "independent", "sample_count": spp}},
         "environment": {"type": "envmap", "scale": scene.lighting.environment_scale,
@@ -107,12 +117,28 @@ def scene_dict(mi, scene: PhotorealScene, intrinsics: Intrinsics, spp: int, max_
     return description
 
 
+def load_denoiser():
+    """Import pyoidn (Intel Open Image Denoise); InputError naming the extra when it is not installed."""
+    try:
+        import pyoidn
+    except ImportError:
+        raise InputError("denoising needs Open Image Denoise: pip install '.[render]' (pyoidn)") from None
+    return pyoidn
+
+
 def render_linear(scene: PhotorealScene, intrinsics: Intrinsics, spp: int = 32, seed: int = 0,
-                  threads: int | None = None) -> np.ndarray:
-    """The path-traced image (H x W x 3 linear RGB float32)."""
+                  threads: int | None = None, denoise: bool = False) -> np.ndarray:
+    """The path-traced image (H x W x 3 linear RGB float32); with denoise, box-filtered and denoised by Open Image
+    Denoise guided by the first hit's albedo and normal (see the module docstring)."""
     mi = load_mitsuba(threads)
-    loaded = mi.load_dict(scene_dict(mi, scene, intrinsics, spp))
-    return np.array(mi.render(loaded, seed=seed), dtype=np.float32)[..., :3]
+    loaded = mi.load_dict(scene_dict(mi, scene, intrinsics, spp, pixel_filter="box" if denoise else "gaussian"))
+    colour = np.array(mi.render(loaded, seed=seed), dtype=np.float32)[..., :3]
+    if not denoise:
+        return colour
+    guides = np.array(mi.render(loaded, seed=seed, integrator=mi.load_dict(GUIDES_INTEGRATOR)), dtype=np.float32)
+    albedo = np.ascontiguousarray(np.clip(guides[..., :3], 0, 1))
+    normal = np.ascontiguousarray(guides[..., 3:6])
+    return load_denoiser().denoise(colour, albedo, normal, hdr=True, quality="high").astype(np.float32)
 
 
 def camera_look(linear: np.ndarray, rng: np.random.Generator) -> np.ndarray:

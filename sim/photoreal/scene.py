@@ -2,6 +2,7 @@
 rims with a bead, some capped, some holding clear or coloured liquid, some labelled, tilted in loose holes), in the
 others generic glassware (beakers, bottles, flasks, vials); a textured table, a room environment map and ceiling
 lights, and an eye-in-hand camera 0.22-0.5 m away looking down at the objects (0-40 deg from vertical).
+extra_views draws more eye-in-hand poses about the same target, as the pick's look-at views around a rack.
 
 The world frame has z up with the table top at z = 0. The rack frame has its origin at the centre of the rack's top
 surface, z up, x along a row. Materials are named in the project's words (render.py turns them into Mitsuba's).
@@ -37,8 +38,9 @@ class Part:
 
 @dataclass(frozen=True)
 class TubeInfo:
-    """A tube's ground truth in the world frame: top centre (rim plane, or the cap's top), unit axis (up), outer
-    radius at the top (m; the cap's when capped), length (m), its hole (row, col), capped, holds liquid."""
+    """A tube's ground truth in the world frame: top centre (m; rim plane, or the cap's top), unit axis (up), outer
+    radius at the top (m; the cap's when capped), length (m), its hole (row, col), capped, holds liquid, the bottom
+    of its glass on the axis (m; its lowest point when upright) and the outer radius of its glass body (m)."""
 
     top_centre: np.ndarray
     axis: np.ndarray
@@ -47,11 +49,15 @@ class TubeInfo:
     hole: tuple[int, int]
     capped: bool
     liquid: bool
+    foot: np.ndarray
+    body_radius: float
 
 
 @dataclass(frozen=True)
 class RackInfo:
-    """The rack: pose of its frame in the world, hole pitch (m), rows, cols, hole radius (m), height (m)."""
+    """The rack: pose of its frame in the world, hole pitch (m), rows, cols, hole radius (m), height (m), its box
+    size (x, y, z in m), the depth of its holes below the top face (m) and the range of its tubes' outer radii
+    (min, max in m)."""
 
     T_world_rack: np.ndarray
     pitch: float
@@ -59,6 +65,9 @@ class RackInfo:
     cols: int
     hole_radius: float
     height: float
+    size: tuple[float, float, float]
+    hole_depth: float
+    tube_radius_range: tuple[float, float]
 
 
 @dataclass(frozen=True)
@@ -74,7 +83,8 @@ class Lighting:
 @dataclass(frozen=True)
 class PhotorealScene:
     """Everything a frame needs: kind ('rack' or 'glassware'), parts, tubes, rack (None in glassware scenes),
-    lighting and the camera pose T_world_cam (OpenCV axes)."""
+    lighting, the camera pose T_world_cam (OpenCV axes) and the world point it looks at (m; None when not drawn
+    by draw_scene)."""
 
     kind: str
     parts: tuple[Part, ...]
@@ -82,6 +92,7 @@ class PhotorealScene:
     rack: RackInfo | None
     lighting: Lighting
     T_world_cam: np.ndarray
+    target: np.ndarray | None = None
 
 
 def _axis_tilt(rng, max_tilt_rad: float) -> np.ndarray:
@@ -146,6 +157,7 @@ def _draw_rack(rng, parts: list, tubes: list) -> RackInfo:
     rows, cols = int(rng.integers(2, 6)), int(rng.integers(4, 11))
     pitch = rng.uniform(0.019, 0.026)
     max_radius = min(0.009, pitch / 2 - 0.0025)
+    radius_range = (0.006, float(max_radius))  # the tubes' outer radii (m)
     hole_radius = rng.uniform(max_radius + 0.0008, min(max_radius + 0.002, pitch / 2 - 0.0015))
     height = rng.uniform(0.04, 0.07)
     hole_depth = height * rng.uniform(0.6, 0.9)
@@ -172,7 +184,7 @@ def _draw_rack(rng, parts: list, tubes: list) -> RackInfo:
         parts.append(Part(f"hole-floor{k}", hole_floor.transformed(T_world_rack @ at), dark, OPAQUE))
         if rng.random() > occupancy:
             continue
-        radius = rng.uniform(0.006, max_radius)
+        radius = rng.uniform(*radius_range)
         length = rng.uniform(0.075, 0.15)
         max_tilt = np.arctan((hole_radius - radius) / hole_depth)
         R = _axis_tilt(rng, max_tilt)
@@ -180,8 +192,10 @@ def _draw_rack(rng, parts: list, tubes: list) -> RackInfo:
         tube_parts, top, top_radius, capped, liquid = _tube_parts(rng, len(tubes), T_world_tube, radius, length)
         parts.extend(tube_parts)
         tubes.append(TubeInfo(top, T_world_tube[:3, 2].copy(), top_radius, length, (k // cols, k % cols), capped,
-                              liquid))
-    return RackInfo(T_world_rack, float(pitch), rows, cols, float(hole_radius), float(height))
+                              liquid, T_world_tube[:3, 3].copy(), float(radius)))
+    return RackInfo(T_world_rack, float(pitch), rows, cols, float(hole_radius), float(height),
+                    (float(2 * half[0]), float(2 * half[1]), float(height)), float(hole_depth),
+                    radius_range)
 
 
 def _draw_vessels(rng, parts: list, count: int, keep_out: float) -> list[np.ndarray]:
@@ -305,8 +319,39 @@ def draw_scene(rng: np.random.Generator, mix=SCENE_MIX) -> PhotorealScene:
         distance, tilt = rng.uniform(0.22, 0.5), np.radians(rng.uniform(0, 40))
         azimuth = rng.uniform(-np.pi, np.pi)
     target = target + rng.normal(0, 0.015, 3)
+    roll = np.pi + rng.uniform(-0.3, 0.3) if kind == "tabletop" else rng.uniform(-np.pi, np.pi)  # wall up
+    T_world_cam = _look_from(target, distance, tilt, azimuth, roll)
+    return PhotorealScene(kind, tuple(parts), tuple(tubes), rack, room_lighting(rng), T_world_cam, target)
+
+
+def _look_from(target: np.ndarray, distance: float, tilt: float, azimuth: float, roll: float) -> np.ndarray:
+    """T_world_cam of a camera `distance` (m) from `target` (world, m), its position `tilt` (rad) from the vertical
+    through the target at `azimuth` (rad, from world x toward y), looking at the target, rolled by `roll` (rad)."""
     eye = target + distance * np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth),
                                         np.cos(tilt)])
-    roll = np.pi + rng.uniform(-0.3, 0.3) if kind == "tabletop" else rng.uniform(-np.pi, np.pi)  # wall up
-    T_world_cam = look_at_camera_pose(eye, target, roll)
-    return PhotorealScene(kind, tuple(parts), tuple(tubes), rack, room_lighting(rng), T_world_cam)
+    return look_at_camera_pose(eye, target, roll)
+
+
+VIEW_DISTANCE_M = (0.30, 0.40)
+VIEW_TILT_DEG = (10.0, 40.0)
+VIEW_AZIMUTH_GAP_DEG = 60.0
+AZIMUTH_CANDIDATES = 64
+
+
+def extra_views(rng: np.random.Generator, scene: PhotorealScene, count: int) -> list[np.ndarray]:
+    """`count` more camera poses T_world_cam about the scene's target, as the pick chooses look-at views around a
+    rack: 0.30-0.40 m away, 10-40 deg from vertical, any roll, and an azimuth at least 60 deg from those of the
+    scene's own camera and every earlier extra view: the first of 64 drawn candidates that is, else the candidate
+    farthest from them."""
+    offset = scene.T_world_cam[:3, 3] - scene.target
+    azimuths = [float(np.arctan2(offset[1], offset[0]))]
+    poses = []
+    for _ in range(count):
+        distance, tilt = rng.uniform(*VIEW_DISTANCE_M), np.radians(rng.uniform(*VIEW_TILT_DEG))
+        candidates = rng.uniform(-np.pi, np.pi, AZIMUTH_CANDIDATES)
+        gaps = np.min(np.abs(np.angle(np.exp(1j * (candidates[:, None] - np.array(azimuths)[None])))), axis=1)
+        wide = np.flatnonzero(gaps >= np.radians(VIEW_AZIMUTH_GAP_DEG))
+        azimuth = float(candidates[wide[0]] if wide.size else candidates[np.argmax(gaps)])
+        poses.append(_look_from(scene.target, distance, tilt, azimuth, rng.uniform(-np.pi, np.pi)))
+        azimuths.append(azimuth)
+    return poses

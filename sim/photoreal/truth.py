@@ -7,7 +7,8 @@ pixel centre of the pinhole camera:
 - the transparent mask: glass or liquid first;
 - the background depth: the first opaque surface with the glass and liquid removed (what a D435 sees through it);
 - the tube tops in the camera frame, with how many pixels of each top are seen.
-The D435's raw depth is then made by the project's sensor model (sim.tube_scenes.sensor_depth).
+The D435's raw depth is then made by the project's sensor model (sim.tube_scenes.sensor_depth). scene_truth gives a
+rack scene's ground truth in the world frame, the same for all its views.
 """
 
 from __future__ import annotations
@@ -84,6 +85,16 @@ def cleargrasp_normals(hits: RayHits) -> np.ndarray:
     return (hits.normal * np.array([1.0, -1.0, -1.0])).astype(np.float32)
 
 
+def matrix_record(T: np.ndarray) -> list[list[float]]:
+    """A 4x4 transform as nested lists rounded to 1e-9 (for the YAML records)."""
+    return [[round(float(v), 9) for v in row] for row in T]
+
+
+def vector_record(v: np.ndarray) -> list[float]:
+    """A vector as a list rounded to 1e-6 (metres: a micrometre)."""
+    return [round(float(x), 6) for x in v]
+
+
 def tube_truth(scene: PhotorealScene, hits: RayHits) -> list[dict]:
     """Each tube in the camera frame: top centre (m), axis (unit, up), top radius (m), length (m), hole, capped,
     liquid, and the number of pixels of its top seen (first hit on that tube within TOP_BAND_M of the top)."""
@@ -95,8 +106,8 @@ def tube_truth(scene: PhotorealScene, hits: RayHits) -> list[dict]:
         axis = T_cam_world[:3, :3] @ tube.axis
         below_top = (centre - hits.point) @ axis
         seen = (part_tube == index) & (below_top >= -1e-4) & (below_top <= TOP_BAND_M)
-        entries.append({"top_centre_cam_m": [round(float(v), 6) for v in centre],
-                        "axis_cam": [round(float(v), 6) for v in axis], "radius_m": round(tube.radius, 6),
+        entries.append({"top_centre_cam_m": vector_record(centre),
+                        "axis_cam": vector_record(axis), "radius_m": round(tube.radius, 6),
                         "length_m": round(tube.length, 6), "hole": list(tube.hole), "capped": tube.capped,
                         "liquid": tube.liquid, "visible_top_px": int(seen.sum())})
     return entries
@@ -108,6 +119,28 @@ def rack_truth(scene: PhotorealScene) -> dict | None:
         return None
     rack = scene.rack
     T_cam_rack = invert(scene.T_world_cam) @ rack.T_world_rack
-    return {"T_cam_rack": [[round(float(v), 9) for v in row] for row in T_cam_rack], "pitch_m": round(rack.pitch, 6),
+    return {"T_cam_rack": matrix_record(T_cam_rack), "pitch_m": round(rack.pitch, 6),
             "rows": rack.rows, "cols": rack.cols, "hole_radius_m": round(rack.hole_radius, 6),
             "height_m": round(rack.height, 6)}
+
+
+def scene_truth(scene: PhotorealScene) -> dict:
+    """A rack scene in the world frame (z up, the table at z = 0; the robot base frame of the cell):
+    `rack` in the schema of a layout file's rack (grasp.pick.layout: T_base_rack places the centre of the top face,
+    size_m, depth_m of the holes, rows, cols, pitch_m, hole_radius_m, tube_radius_range_m), `tubes` (each with its
+    hole [row, col], top_centre_m (the visible top: the rim plane, or a cap's top), foot_m (the bottom of its
+    glass on the axis), unit axis, radius_m of the glass body, top_radius_m, length_m, capped, liquid) and the
+    `empty_holes` [row, col]."""
+    rack = scene.rack
+    layout = {"T_base_rack": matrix_record(rack.T_world_rack), "size_m": vector_record(rack.size),
+              "depth_m": round(rack.hole_depth, 6), "rows": rack.rows, "cols": rack.cols,
+              "pitch_m": round(rack.pitch, 6), "hole_radius_m": round(rack.hole_radius, 6),
+              "tube_radius_range_m": vector_record(rack.tube_radius_range)}
+    tubes = [{"hole": list(tube.hole), "top_centre_m": vector_record(tube.top_centre),
+              "foot_m": vector_record(tube.foot), "axis": vector_record(tube.axis),
+              "radius_m": round(tube.body_radius, 6), "top_radius_m": round(tube.radius, 6),
+              "length_m": round(tube.length, 6), "capped": tube.capped, "liquid": tube.liquid}
+             for tube in scene.tubes]
+    taken = {tube.hole for tube in scene.tubes}
+    empty = [[r, c] for r in range(rack.rows) for c in range(rack.cols) if (r, c) not in taken]
+    return {"rack": layout, "tubes": tubes, "empty_holes": empty}
