@@ -10,7 +10,13 @@ along the view is not): the best the silhouettes of one frame can do without cor
 With --fit DIR it instead fits the confidence map (grasp.tubes.calibration) on the training renders in DIR and
 writes data/tube_finder/confidence.yaml.
 
+With --views K it instead measures the multi-view fusion (grasp.tubes.evaluate_views) on multi-view rack scenes
+(`grasp render-scenes --views K`) for 1..K views and each cue source, with the hand-eye error our own pipeline
+reaches injected: a calibration solved by calib's hand-eye pipeline from rendered views of the mount gives the
+1-sigma, and each scene's fusion gets a mount perturbed by a draw from it.
+
 Run: .venv/bin/python bench/tube_finder.py [--scenes ../renders/heldout] [--count 100] [--fit ../renders/train]
+     .venv/bin/python bench/tube_finder.py --views 4 --scenes ../renders/heldout-views [--sources learned,oracle]
 """
 
 from __future__ import annotations
@@ -115,6 +121,36 @@ def single_view_bound(folder: Path, count: int) -> None:
           f"{np.percentile(errors_mm, 95):.1f} (goal: median 3, p95 6)")
 
 
+def views_benchmark(folder: Path, views: int, count: int, sources: list[str]) -> None:
+    """The multi-view table and calibration curves (see the module docstring)."""
+    import tempfile
+
+    from calib.handeye.handeye_file import read_handeye_file
+    from grasp.depth.evaluate import build_methods
+    from grasp.pick.trial_calibration import calibrate_for_mount, sample_camera_file
+    from grasp.tubes.evaluate_views import evaluate_views, format_views_calibration, format_views_table
+    from sim.handeye_cell import T_EE_CAM_TRUE
+
+    with tempfile.TemporaryDirectory() as work:
+        _, handeye_path, errors = calibrate_for_mount(T_EE_CAM_TRUE, sample_camera_file(work), Path(work) / "cal", 5)
+        handeye = read_handeye_file(handeye_path)
+    sigma = (float(np.max(handeye.sigma_translation_m)), float(np.max(handeye.sigma_rotation_rad)))
+    print(f"hand-eye from our pipeline: 1-sigma {1e3 * sigma[0]:.3f} mm, {np.degrees(sigma[1]):.4f} deg (its "
+          f"error against the truth: {1e3 * errors['translation_error_m']:.3f} mm, "
+          f"{np.degrees(errors['rotation_error_rad']):.4f} deg)")
+    methods = build_methods()
+    chosen = {name: methods[f"ours-{name}"] for name in sources}
+    start = time.perf_counter()
+    results = evaluate_views(folder, chosen, T_EE_CAM_TRUE, sigma, views, count,
+                             progress=lambda name: print(f"  {name}", flush=True))
+    print(f"\n== multi-view fusion on {count} scenes of {folder} ({time.perf_counter() - start:.0f} s, load "
+          f"{load_average(1)}); recall: present and within 5 mm, of the tubes whose top at least min(2, K) of the "
+          f"K views see")
+    print(format_views_table(results))
+    print("\n== calibration: the tops' error against their fused 1-sigma (the larger of horizontal and vertical)")
+    print(format_views_calibration(results))
+
+
 def main() -> int:
     """Fit the confidence map (--fit), or evaluate the finder on the held-out scenes."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -123,8 +159,13 @@ def main() -> int:
     parser.add_argument("--fit", type=Path, help="training renders to fit the confidence map on")
     parser.add_argument("--fit-count", type=int, default=60)
     parser.add_argument("--colour", action="store_true", help="also run the finder with the colour rim check")
+    parser.add_argument("--views", type=int, help="measure the multi-view fusion with 1..K views instead")
+    parser.add_argument("--sources", default="learned,geometric,oracle", help="cue sources of --views")
     args = parser.parse_args()
     print(f"load average {load_average(1)}")
+    if args.views:
+        views_benchmark(args.scenes, args.views, args.count, args.sources.split(","))
+        return 0
     if args.fit:
         fit(args.fit, args.fit_count)
         return 0
