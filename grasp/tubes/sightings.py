@@ -173,7 +173,7 @@ def _depth_classes(view: View, depth_m, pixels, axis, direction, reach_m: float,
     return near, (z > 0) & ~near & (z < axis_z - reach_m)
 
 
-EMPTY = "empty"  # a look that sees the axis's lowest span, unhidden, without glass
+EMPTY = "empty"  # a look that sees the axis's lowest span, unhidden, without glass or a tube's opaque part
 
 
 def _look(view: View, mask_f: np.ndarray, depth_m, hole: Hole, rack_top_z_m: float, foot, direction):
@@ -198,8 +198,9 @@ def _look(view: View, mask_f: np.ndarray, depth_m, hole: Hole, rack_top_z_m: flo
     seen = low[~hidden[low]]
     if len(seen) < MIN_OCCUPIED * len(low):
         return None
-    if glass[seen].mean() < MIN_OCCUPIED:
-        return EMPTY if glass[seen].mean() <= MAX_EMPTY_GLASS else None
+    tube = (glass | opaque)[seen].mean()  # glass, or an opaque part of a tube (a cap seen from above)
+    if tube < MIN_OCCUPIED:
+        return EMPTY if tube <= MAX_EMPTY_GLASS else None
     gap = int(round(MASK_GAP_M / HEIGHT_STEP_M))
     end = int(low[-1])
     while end + 1 < len(on) and on[end + 1:end + 1 + gap].any():
@@ -272,6 +273,31 @@ def _refined_top(looks: dict, hole: Hole, top_index: int, reach_m: float) -> int
     return int(candidates[np.argmax(total)]) if total.any() else top_index
 
 
+def _rim_crossings(looks: dict, radius_m: float) -> np.ndarray | None:
+    """Per axis index, the boundary probability summed over the views at the rim's nearest and farthest points
+    from each camera (where the projected axis crosses the rim's outline), over the heights from the lowest span
+    up to the highest run end; None without boundaries. A neighbour's rim lies on one view's axis line, not on
+    every view's at the same height."""
+    total, any_look = None, next(iter(looks.values()))[1]
+    top = max(look.end for _, look, _ in looks.values())
+    for _, look, boundary in looks.values():
+        if boundary is None:
+            continue
+        away = look.axis - look.view.T_base_cam[:3, 3]
+        direction = look.axis[-1] - look.axis[0]
+        direction /= np.linalg.norm(direction)
+        away -= np.outer(away @ direction, direction)
+        away /= np.linalg.norm(away, axis=1, keepdims=True)
+        value = sum(_bilinear(boundary, project_points(look.view.intrinsics, look.T_cam_base,
+                                                       look.axis + sign * radius_m * away)) for sign in (1.0, -1.0))
+        total = value if total is None else total + value
+    if total is None:
+        return None
+    total[:int(any_look.low[-1]) + 1] = 0.0
+    total[top + int(round(MASK_GAP_M / HEIGHT_STEP_M)) + 1:] = 0.0
+    return total
+
+
 def _sightings_along(views, masks: dict, boundaries: dict, depths: dict, hole: Hole, rack_top_z_m: float, foot,
                      direction, radius_m: float, edge_sigma_px: float, rim_sigma_px: float) -> list[TubeSighting]:
     """Every view's sighting of the tube standing along the axis line (foot, unit direction; base, m) with
@@ -289,7 +315,10 @@ def _sightings_along(views, masks: dict, boundaries: dict, depths: dict, hole: H
         return [TubeSighting(view.name, sees_empty=view.name in empty) for view in views]
     tops = {name: _top_height(look, radius_m) for name, (_, look, _) in looks.items() if look.seen_end}
     any_look = next(iter(looks.values()))[1]
-    if tops:
+    rims = _rim_crossings(looks, radius_m)
+    if rims is not None:
+        top_index = _refined_top(looks, hole, int(np.argmax(rims)), TOP_REFINE_M)
+    elif tops:
         chosen = _lowest_agreed([height for height, _ in tops.values()])
         top_index = int(np.clip(np.searchsorted(any_look.heights, chosen), 0, len(any_look.heights) - 1))
         top_index = _refined_top(looks, hole, top_index, TOP_REFINE_M)
