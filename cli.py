@@ -1308,7 +1308,8 @@ def cmd_trials(args) -> int:
     from grasp.pick.trial_calibration import sample_camera_file
 
     camera = args.intrinsics or sample_camera_file(args.out)
-    summaries = run_trials(args.host, args.count, args.seed, methods, camera, args.out, progress, args.resume)
+    summaries = run_trials(args.host, args.count, args.seed, methods, camera, args.out, progress, args.resume,
+                           args.views)
     if args.json:
         print(json.dumps(summaries, indent=2))
     else:
@@ -1351,6 +1352,8 @@ def add_pick_commands(commands) -> None:
                         help="folder for calibrations, log and PNGs")
     trials.add_argument("--resume", action="store_true", help="skip the picks already in OUT/outcomes.jsonl and "
                         "report every pick of these seeds there")
+    trials.add_argument("--views", type=num.view_count, default="1",
+                        help="views each pick fuses its target from (grasp pick --views; use one --out per setting)")
     trials.add_argument("--json", action="store_true", help="print the summaries as JSON")
     trials.set_defaults(func=cmd_trials)
 

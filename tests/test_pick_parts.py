@@ -134,6 +134,15 @@ def test_resumed_trials_skip_the_logged_picks_and_report_the_whole_log(tmp_path)
     assert (by_method["fdc"]["trials"], by_method["fdc"]["failures"]) == (2, {"collision": 1})
 
 
+def test_a_resume_counts_only_the_picks_of_its_own_views_setting(tmp_path):
+    for views, outcome in (("1", "success"), ("auto", "collision")):
+        append_record(tmp_path / "outcomes.jsonl", {"trial": 0, "seed": 5, "method": "raw", "views": views,
+                                                    "outcome": outcome, "record": record(outcome == "success", None)})
+    for views, expected in (("1", (1, 1)), ("auto", (1, 0))):
+        summary = run_trials("127.0.0.1", 1, 5, ["raw"], None, tmp_path, resume=True, views=views)[0]
+        assert (summary["trials"], summary["successes"]) == expected
+
+
 def test_two_runs_are_compared_pick_by_pick(tmp_path):
     runs = {"a": ((1, "oracle", "success"), (2, "oracle", "slipped"), (3, "oracle", "success")),
             "b": ((1, "oracle", "success"), (2, "oracle", "success"), (4, "oracle", "collision"))}

@@ -167,14 +167,18 @@ def pending_picks(count: int, seed: int, methods: list[str], done: set) -> list[
     return [entry for entry in plan if entry[2]]
 
 
-def done_picks(path) -> set[tuple[int, str]]:
-    """The (cell seed, method) of every pick in an outcomes log (empty when there is no log)."""
-    return {(entry["seed"], entry["method"]) for entry in read_records(path)} if Path(path).exists() else set()
+def done_picks(path, views: str = "1") -> set[tuple[int, str]]:
+    """The (cell seed, method) of every pick with this --views setting in an outcomes log (empty when there is
+    no log)."""
+    if not Path(path).exists():
+        return set()
+    return {(entry["seed"], entry["method"]) for entry in read_records(path) if entry.get("views", "1") == views}
 
 
 def run_trials(host: str, count: int, seed: int, methods: list[str], camera_yaml, out_dir,
-               on_pick=None, resume: bool = False) -> list[dict]:
-    """Run `count` trials of every method in one simulated cell on `host`; returns the per-method summaries.
+               on_pick=None, resume: bool = False, views: str = "1") -> list[dict]:
+    """Run `count` trials of every method in one simulated cell on `host`, each pick fusing its target from
+    `views` views (grasp pick --views); returns the per-method summaries.
     on_pick(trial, method, outcome, record) is called after each pick. With resume, the picks already in
     out_dir/outcomes.jsonl are not run again (no cell is started when none is left) and the summaries cover every
     pick of the requested seeds and methods in that log."""
@@ -184,7 +188,7 @@ def run_trials(host: str, count: int, seed: int, methods: list[str], camera_yaml
 
     out_dir = Path(out_dir)
     outcomes_log = out_dir / "outcomes.jsonl"
-    plan = pending_picks(count, seed, methods, done_picks(outcomes_log) if resume else set())
+    plan = pending_picks(count, seed, methods, done_picks(outcomes_log, views) if resume else set())
     results = {name: MethodResult(name) for name in methods}
     if plan:
         with start_cell_process(host, seed=seed, rt_priority=EMULATOR_RT_PRIORITY) as cell, \
@@ -202,7 +206,7 @@ def run_trials(host: str, count: int, seed: int, methods: list[str], camera_yaml
                     request = PickRequest(host, host, f"sim:{host}", camera, handeye, method=name,
                                           log_path=out_dir / "trials.jsonl", png_dir=out_dir / "png" / name,
                                           place=(0, 0), connect_timeout_s=30.0,
-                                          photoreal_spp=LEARNED_SPP if name == "learned" else 0)
+                                          photoreal_spp=LEARNED_SPP if name == "learned" else 0, views=views)
                     before, late_before = world.tubes(), world.physics()["late_cycles"]
                     session = open_session(request)
                     try:
@@ -212,21 +216,22 @@ def run_trials(host: str, count: int, seed: int, methods: list[str], camera_yaml
                     outcome = classify(record, before, world.tubes())
                     results[name].add(outcome, record)
                     append_record(outcomes_log, {"trial": trial, "seed": trial_seed, "method": name,
-                                                 "outcome": outcome, "record": record, "machine": machine,
+                                                 "views": views, "outcome": outcome, "record": record, "machine": machine,
                                                  "late_physics_cycles": world.physics()["late_cycles"] - late_before})
                     if on_pick is not None:
                         on_pick(trial, name, outcome, record)
     if resume:
-        return summaries_from_outcomes(outcomes_log, methods, seeds=range(seed, seed + count))
+        return summaries_from_outcomes(outcomes_log, methods, seeds=range(seed, seed + count), views=views)
     return [results[name].summary() for name in methods]
 
 
-def summaries_from_outcomes(path, methods=None, seeds=None) -> list[dict]:
+def summaries_from_outcomes(path, methods=None, seeds=None, views: str | None = None) -> list[dict]:
     """The per-method summaries of an outcomes log (what run_trials appends after each pick), optionally only of
-    the given methods and cell seeds."""
+    the given methods, cell seeds and --views setting."""
     results = {}
     for entry in read_records(path):
-        if (methods is None or entry["method"] in methods) and (seeds is None or entry["seed"] in seeds):
+        if (methods is None or entry["method"] in methods) and (seeds is None or entry["seed"] in seeds) \
+                and (views is None or entry.get("views", "1") == views):
             results.setdefault(entry["method"], MethodResult(entry["method"])).add(entry["outcome"], entry["record"])
     order = [m for m in PICK_METHODS if m in results]
     return [results[m].summary() for m in order]
