@@ -3,11 +3,12 @@ its top over the views (grasp.pick.more_views), in the simulated cell over the r
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
 from conftest import assert_clean_input_error, run_cli
-from grasp.pick.record import read_records
+from grasp.pick.record import PANEL_PX, read_records
 from grasp.pick.trial_calibration import calibrate_for_mount
 from sim.cell.launch import start_cell_process
 from sim.cell.world_client import WorldClient
@@ -61,6 +62,12 @@ def test_more_views_are_taken_logged_and_used_only_when_they_confirm_the_first(c
         elif went_for_target:  # not confirmed: the first view's detection was left as it was
             assert np.allclose(chosen, looks["first_view_top_base_m"], atol=1e-5)
         assert "more_views" in attempt["timings_s"]
+        assert all(len(v["camera_base_m"]) == 3 for v in looks["views"])
+    png = cv2.imread(record["png"])
+    assert png is not None and png.shape[1] == 3 * PANEL_PX[0]
+    top_view = png[:, 2 * PANEL_PX[0]:]
+    looks_colour = np.all(top_view == (200, 0, 200), axis=2)  # the views' crosses and the fused top's ellipse
+    assert looks_colour.sum() > 20
 
 @pytest.mark.parametrize("value", ["0", "-2", "many"])
 def test_a_bad_view_count_is_one_line_exit_2(tmp_path, value):

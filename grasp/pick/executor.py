@@ -240,6 +240,12 @@ def _views_budget(views: str) -> int:
     return more_views.MAX_VIEWS if views == "auto" else int(views)
 
 
+def _view_entry(name: str, view, q_rad) -> dict:
+    """The log's line of one view: its name, joint angles (rad) and camera position in the base frame (m)."""
+    return {"name": name, "q_rad": [round(float(v), 6) for v in q_rad],
+            "camera_base_m": [round(float(v), 5) for v in view.T_base_cam[:3, 3]]}
+
+
 def _look_again(session: PickSession, perception, capture, timings: dict):
     """Fuse the first target's top over more views (see grasp.pick.more_views): each next view is the reachable
     candidate pose that shrinks the target's top sigma most, until the goal or the budget. Returns the perception
@@ -256,7 +262,7 @@ def _look_again(session: PickSession, perception, capture, timings: dict):
 
     cues = [more_views.cues_of_view(view_of("first", capture.q_rad, capture.frame), perception.cues,
                                  perception.depth_m)]
-    log = more_views.LookLog(views=[{"name": "first", "q_rad": [round(float(v), 6) for v in capture.q_rad]}])
+    log = more_views.LookLog(views=[_view_entry("first", cues[0].view, capture.q_rad)])
     result = more_views.fuse_target(cues, rack, row, col)
     log.fused.append(more_views.fused_entry(result, 1))
     candidates = more_views.candidate_poses(rack, session.T_ee_cam)
@@ -279,7 +285,7 @@ def _look_again(session: PickSession, perception, capture, timings: dict):
                                            truth)
         q_now = np.asarray(extra.q_rad)
         cues.append(more_views.cues_of_view(view_of(name, extra.q_rad, extra.frame), extra_cues, depth))
-        log.views.append({"name": name, "q_rad": [round(float(v), 6) for v in extra.q_rad]})
+        log.views.append(_view_entry(name, cues[-1].view, extra.q_rad))
         result = more_views.fuse_target(cues, rack, row, col)
         log.fused.append(more_views.fused_entry(result, len(cues)))
     timings["more_views"] = time.perf_counter() - clock
@@ -435,7 +441,8 @@ def pick_once(session: PickSession) -> dict:
         write_pick_png(png, capture.frame.rgb, capture.frame.K,
                        perception.depth_m if perception is not None else capture.frame.depth_m, session.layout,
                        perception.tubes if perception is not None else [], plan.segments if plan is not None else [],
-                       session.kinematics, plan.tube.index if plan is not None else None)
+                       session.kinematics, plan.tube.index if plan is not None else None,
+                       record["looks"][-1] if record.get("looks") else None)
         record["png"] = str(png)
     append_record(session.request.log_path, record)
     return record

@@ -117,8 +117,8 @@ def ranked_candidates(result: HoleResult, cues: list[ViewCues], candidates, intr
 
 @dataclass
 class LookLog:
-    """What the looking did, for the pick's log: each view taken (name, q_rad, T_base_ee), each candidate
-    skipped with its reason, and the target's fused top after each view."""
+    """What the looking did, for the pick's log: each view taken (name, q_rad, the camera's position in the base
+    frame), each candidate skipped with its reason, and the target's fused top after each view."""
 
     views: list = field(default_factory=list)
     skipped: list = field(default_factory=list)
@@ -130,12 +130,15 @@ class LookLog:
 
 
 def fused_entry(result: HoleResult, views: int) -> dict:
-    """The log's line of one fusion: the hole, the view count, and the top with its 1-sigmas (m) when present."""
+    """The log's line of one fusion: the hole, the view count, and the top with its 1-sigmas (m) and horizontal
+    covariance (m^2) when present."""
     entry = {"row": result.row, "col": result.col, "views": views, "present": result.present}
     if result.present:
         entry.update({"top_base_m": [round(float(v), 5) for v in result.estimate.top_m],
                       "sigma_horizontal_m": round(result.estimate.sigma_horizontal_m, 6),
-                      "sigma_vertical_m": round(result.estimate.sigma_vertical_m, 6)})
+                      "sigma_vertical_m": round(result.estimate.sigma_vertical_m, 6),
+                      "covariance_xy_m2": [[float(f"{v:.4g}") for v in row]
+                                           for row in result.estimate.covariance[:2, :2]]})
     return entry
 
 

@@ -3,7 +3,8 @@
 The log is append-only: each record is one line written with a single write on a file opened for appending and
 flushed to disk, so earlier records are never rewritten and a crash leaves at most an unfinished last line.
 The PNG has three panels: the colour frame with the detected tops (the chosen one in green), the completed depth,
-and the planned TCP path seen from above with the racks and the detected tubes.
+and the planned TCP path seen from above with the racks and the detected tubes (with `grasp pick --views`, also the
+views' cameras and the target's fused top with its ellipse of uncertainty).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from grasp.motion.planner import MotionPlan
 
 PANEL_PX = (480, 360)
 TOP_VIEW_M_PER_PX = 0.0015
+ELLIPSE_SCALE = 20  # the fused top's ellipse of uncertainty is drawn this many times larger
 SEGMENT_COLOURS = {"approach": (255, 160, 0), "descent": (0, 200, 255), "lift": (0, 255, 0), "retreat": (255, 0, 255),
                    "lower": (0, 128, 255), "raise": (200, 200, 200)}
 
@@ -80,8 +82,10 @@ def depth_panel(depth_m) -> np.ndarray:
     return _fit(image)
 
 
-def top_view_panel(layout, tubes, segments, kinematics, chosen: int | None) -> np.ndarray:
-    """The racks, the detected tubes and the planned TCP path, seen from above (base x right, y up)."""
+def top_view_panel(layout, tubes, segments, kinematics, chosen: int | None, looks: dict | None = None) -> np.ndarray:
+    """The racks, the detected tubes and the planned TCP path, seen from above (base x right, y up); with the
+    looks of `grasp pick --views`, each view's camera (a cross, numbered) and the target's fused top with its
+    2-sigma ellipse magnified ELLIPSE_SCALE times."""
     width, height = PANEL_PX
     image = np.full((height, width, 3), 255, np.uint8)
     centre = (layout.source.T_base_rack[:2, 3] + layout.destination.T_base_rack[:2, 3]) / 2
@@ -103,13 +107,33 @@ def top_view_panel(layout, tubes, segments, kinematics, chosen: int | None) -> n
             u = np.linspace(segment.spline.start, segment.spline.end, 60)
             path = kinematics.forward(segment.spline.position(u))[:, :3, 3]
             cv2.polylines(image, [pixel(path)], False, SEGMENT_COLOURS.get(name, (0, 0, 0)), 1)
+    if looks:
+        _draw_looks(image, pixel, looks)
     return image
 
 
-def write_pick_png(path, rgb, K, depth_m, layout, tubes, segments, kinematics, chosen: int | None) -> None:
-    """The three panels side by side, written atomically as a PNG."""
+def _draw_looks(image, pixel, looks: dict) -> None:
+    """The views' cameras and the last fused top's magnified 2-sigma ellipse (see top_view_panel)."""
+    for number, view in enumerate(looks["views"], 1):
+        at = tuple(int(v) for v in pixel(view["camera_base_m"]))
+        cv2.drawMarker(image, at, (200, 0, 200), cv2.MARKER_CROSS, 9, 1)
+        cv2.putText(image, str(number), (at[0] + 5, at[1] - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (200, 0, 200), 1)
+    fused = looks["fused"][-1]
+    if fused["present"]:
+        values, vectors = np.linalg.eigh(np.asarray(fused["covariance_xy_m2"]))
+        axes = 2 * ELLIPSE_SCALE * np.sqrt(np.maximum(values, 0.0)) / TOP_VIEW_M_PER_PX
+        angle = -np.degrees(np.arctan2(vectors[1, 1], vectors[0, 1]))  # image y is up-down flipped
+        centre = tuple(int(v) for v in pixel(fused["top_base_m"]))
+        cv2.ellipse(image, centre, (max(1, int(axes[1])), max(1, int(axes[0]))), angle, 0, 360, (200, 0, 200), 1)
+        cv2.putText(image, f"2 sigma x{ELLIPSE_SCALE}", (centre[0] + 8, centre[1] + 12), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.35, (200, 0, 200), 1)
+
+
+def write_pick_png(path, rgb, K, depth_m, layout, tubes, segments, kinematics, chosen: int | None,
+                   looks: dict | None = None) -> None:
+    """The three panels side by side, written atomically as a PNG (looks: see top_view_panel)."""
     panels = np.hstack([colour_panel(rgb, K, tubes, chosen), depth_panel(depth_m),
-                        top_view_panel(layout, tubes, segments, kinematics, chosen)])
+                        top_view_panel(layout, tubes, segments, kinematics, chosen, looks)])
     ok, data = cv2.imencode(".png", panels)
     if not ok:
         raise OSError(f"{path}: PNG encoding failed")
