@@ -25,6 +25,7 @@ say: so a weak calibration (a large 1-sigma) or a stale one (views that disagree
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +36,7 @@ from grasp.depth.camera import Intrinsics
 
 CAUCHY_SCALE = 2.5  # residuals are in sigmas: beyond about 2.5 sigmas a residual's pull is cut down
 POSE_STEP = (1e-6, 1e-6)  # finite-difference steps of a pose perturbation: translation (m), rotation (rad)
+FIT_TOLERANCE = 1e-6  # relative change of the cost and the parameters that ends a fit (scaled: 10 nm in the top)
 PARAMETERS = ("top_x_m", "top_y_m", "top_z_m", "tilt_x", "tilt_y", "radius_m")
 
 
@@ -55,10 +57,13 @@ class View:
     robot_sigma_rad: float = 0.0
     frame: object = None
 
+    def __post_init__(self):
+        object.__setattr__(self, "_T_base_cam", np.asarray(self.T_base_ee) @ np.asarray(self.T_ee_cam))
+
     @property
     def T_base_cam(self) -> np.ndarray:
         """The camera's pose in the base frame (4x4)."""
-        return np.asarray(self.T_base_ee) @ np.asarray(self.T_ee_cam)
+        return self._T_base_cam
 
 
 @dataclass(frozen=True)
@@ -142,30 +147,51 @@ def project_points(intrinsics: Intrinsics, T_cam_base, points_base) -> np.ndarra
 def limb_lines(intrinsics: Intrinsics, T_base_cam, top, axis, radius_m: float, length_m: float) -> dict:
     """The image lines of the cylinder's two outline generators as (unit normal n pointing away from the axis,
     offset c; n . x = c on the line, px), keyed +1 and -1 for the side of larger and smaller u across the
-    projected axis; length_m is how far down from the top they are projected."""
-    centre = np.asarray(T_base_cam)[:3, 3]
-    w = centre - top
-    across = w - (w @ axis) * axis
-    distance = np.linalg.norm(across)
-    e = across / distance
-    f = np.cross(axis, e)
+    projected axis; length_m is how far down from the top they are projected. (Scalar arithmetic: the fit calls
+    it thousands of times on 3-vectors.)"""
+    T = np.asarray(T_base_cam)
+    R, centre = T[:3, :3].tolist(), T[:3, 3].tolist()
+    tx, ty, tz = (float(v) for v in top)
+    ax, ay, az = (float(v) for v in axis)
+    wx, wy, wz = centre[0] - tx, centre[1] - ty, centre[2] - tz
+    along = wx * ax + wy * ay + wz * az
+    ex, ey, ez = wx - along * ax, wy - along * ay, wz - along * az
+    distance = math.sqrt(ex * ex + ey * ey + ez * ez)
+    ex, ey, ez = ex / distance, ey / distance, ez / distance
+    fx_, fy_, fz_ = ay * ez - az * ey, az * ex - ax * ez, ax * ey - ay * ex
     ratio = min(radius_m / distance, 1.0)
-    T_cam_base = invert(T_base_cam)
-    axis_px = project_points(intrinsics, T_cam_base, np.array([top, top - length_m * axis]))
-    axis_n = np.array([-(axis_px[1, 1] - axis_px[0, 1]), axis_px[1, 0] - axis_px[0, 0]])
-    axis_n /= np.linalg.norm(axis_n)
-    if axis_n[0] < 0:
-        axis_n = -axis_n  # +1 side: larger u across the axis
+    side = math.sqrt(1.0 - ratio * ratio)
+    K = intrinsics
+
+    def pixel(x, y, z):
+        dx, dy, dz = x - centre[0], y - centre[1], z - centre[2]
+        cx = dx * R[0][0] + dy * R[1][0] + dz * R[2][0]
+        cy = dx * R[0][1] + dy * R[1][1] + dz * R[2][1]
+        cz = dx * R[0][2] + dy * R[1][2] + dz * R[2][2]
+        return K.fx * cx / cz + K.cx, K.fy * cy / cz + K.cy
+
+    down = (length_m * ax, length_m * ay, length_m * az)
+    a0 = pixel(tx, ty, tz)
+    a1 = pixel(tx - down[0], ty - down[1], tz - down[2])
+    nx, ny = a0[1] - a1[1], a1[0] - a0[0]
+    norm = math.hypot(nx, ny)
+    nx, ny = nx / norm, ny / norm
+    if nx < 0:
+        nx, ny = -nx, -ny  # +1 side: larger u across the axis
     found = []
     for sign in (1.0, -1.0):
-        offset = radius_m * (ratio * e + sign * np.sqrt(1.0 - ratio ** 2) * f)
-        ends = project_points(intrinsics, T_cam_base, np.array([top + offset, top + offset - length_m * axis]))
-        d = ends[1] - ends[0]
-        n = np.array([-d[1], d[0]]) / max(np.linalg.norm(d), 1e-12)
-        c = n @ ends[0]
-        if n @ axis_px[0] - c > 0:  # the outward normal: the axis on the line's negative side
-            n, c = -n, -c
-        found.append(((ends[0] - axis_px[0]) @ axis_n, n, c))
+        ox = radius_m * (ratio * ex + sign * side * fx_)
+        oy = radius_m * (ratio * ey + sign * side * fy_)
+        oz = radius_m * (ratio * ez + sign * side * fz_)
+        p0 = pixel(tx + ox, ty + oy, tz + oz)
+        p1 = pixel(tx + ox - down[0], ty + oy - down[1], tz + oz - down[2])
+        dx, dy = p1[0] - p0[0], p1[1] - p0[1]
+        length = max(math.hypot(dx, dy), 1e-12)
+        n = (-dy / length, dx / length)
+        c = n[0] * p0[0] + n[1] * p0[1]
+        if n[0] * a0[0] + n[1] * a0[1] - c > 0:  # the outward normal: the axis on the line's negative side
+            n, c = (-n[0], -n[1]), -c
+        found.append(((p0[0] - a0[0]) * nx + (p0[1] - a0[1]) * ny, np.array(n), c))
     low, high = sorted(found, key=lambda line: line[0])
     return {1: high[1:], -1: low[1:]}
 
@@ -196,9 +222,10 @@ def _residuals(theta, views: dict, sightings: list, hole: Hole, length_m: float)
         view = views[sighting.view]
         if len(sighting.edge_px):
             lines = limb_lines(view.intrinsics, view.T_base_cam, top, axis, radius, length_m)
-            normals = np.array([lines[int(s)][0] for s in sighting.edge_side])
-            offsets = np.array([lines[int(s)][1] for s in sighting.edge_side])
-            parts.append((np.einsum("ij,ij->i", normals, sighting.edge_px) - offsets) / sighting.edge_sigma_px)
+            right = sighting.edge_side > 0
+            distance = np.where(right, sighting.edge_px @ lines[1][0] - lines[1][1],
+                                sighting.edge_px @ lines[-1][0] - lines[-1][1])
+            parts.append(distance / sighting.edge_sigma_px)
         parts.append(_rim_residuals(view, sighting, top, axis, radius))
         if len(sighting.top_points_base_m):
             parts.append(((sighting.top_points_base_m - top) / sighting.depth_sigma_m).ravel())
@@ -277,7 +304,8 @@ def fuse_tube(views, sightings, hole: Hole, length_m: float, start=None, min_vie
     upper = [np.inf, np.inf, np.inf, max_tan, max_tan, hole.radius_range_m[1]]
     theta0 = np.clip(theta0, np.array(lower) + 1e-9, np.array(upper) - 1e-9)
     fit = least_squares(_residuals, theta0, args=(views, sightings, hole, length_m), bounds=(lower, upper),
-                        loss="cauchy", f_scale=CAUCHY_SCALE, x_scale=[0.01, 0.01, 0.01, 0.05, 0.05, 0.001])
+                        loss="cauchy", f_scale=CAUCHY_SCALE, x_scale=[0.01, 0.01, 0.01, 0.05, 0.05, 0.001],
+                        ftol=FIT_TOLERANCE, xtol=FIT_TOLERANCE)
     theta = fit.x
     residuals = _residuals(theta, views, sightings, hole, length_m)
     weights = 1.0 / (1.0 + (residuals / CAUCHY_SCALE) ** 2)
