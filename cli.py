@@ -1296,7 +1296,7 @@ def cmd_pick(args) -> int:
 
 
 def cmd_trials(args) -> int:
-    from grasp.pick.trials import available_methods, format_table, run_trials
+    from grasp.pick.trials import available_methods, format_table, paired_test, run_trials
 
     methods = available_methods(args.method)
 
@@ -1310,10 +1310,19 @@ def cmd_trials(args) -> int:
     camera = args.intrinsics or sample_camera_file(args.out)
     summaries = run_trials(args.host, args.count, args.seed, methods, camera, args.out, progress, args.resume,
                            args.views)
+    from pathlib import Path
+
+    paired = paired_test(Path(args.out) / "outcomes.jsonl", "learned", "geometric",
+                         range(args.seed, args.seed + args.count), args.views) \
+        if {"learned", "geometric"} <= set(methods) else None
     if args.json:
-        print(json.dumps(summaries, indent=2))
-    else:
-        print(format_table(summaries))
+        print(json.dumps({"methods": summaries, "mcnemar": paired} if paired else summaries, indent=2))
+        return 0
+    print(format_table(summaries))
+    if paired:
+        print(f"McNemar (learned vs geometric, {paired['cells']} paired cells): both {paired['both']}, only learned "
+              f"{paired['only_a']}, only geometric {paired['only_b']}, neither {paired['neither']}; exact two-sided "
+              f"p = {paired['p_value']:.3g}")
     return 0
 
 

@@ -18,7 +18,7 @@ from grasp.pick.mapping import calibration_covariance, tops_in_base
 from grasp.pick.planning import UNSEEN_TUBES_HEIGHT_M, pick_scene
 from grasp.pick.perception import Perception
 from grasp.pick.record import append_record
-from grasp.pick.trials import classify, outcome_changes, pending_picks, run_trials, wilson_interval
+from grasp.pick.trials import classify, outcome_changes, paired_test, pending_picks, run_trials, wilson_interval
 from grasp.pick.view_merge import merge_views
 from grasp.tubes.tops import TubeTop
 
@@ -141,6 +141,18 @@ def test_a_resume_counts_only_the_picks_of_its_own_views_setting(tmp_path):
     for views, expected in (("1", (1, 1)), ("auto", (1, 0))):
         summary = run_trials("127.0.0.1", 1, 5, ["raw"], None, tmp_path, resume=True, views=views)[0]
         assert (summary["trials"], summary["successes"]) == expected
+
+
+def test_paired_trials_get_mcnemars_exact_test(tmp_path):
+    picks = [(seed, "learned", "success") for seed in range(11)]  # cell 10 has no geometric pick: not paired
+    picks += [(seed, "geometric", "success" if seed < 2 else "collision") for seed in range(10)]
+    for seed, method, outcome in picks:
+        append_record(tmp_path / "outcomes.jsonl", {"trial": seed, "seed": seed, "method": method, "outcome": outcome,
+                                                    "record": record(outcome == "success", None)})
+    test = paired_test(tmp_path / "outcomes.jsonl", "learned", "geometric")
+    assert (test["cells"], test["both"], test["only_a"], test["only_b"], test["neither"]) == (10, 2, 8, 0, 0)
+    assert abs(test["p_value"] - 2 * 0.5 ** 8) < 1e-12  # 8 discordant cells, all one way
+    assert paired_test(tmp_path / "outcomes.jsonl", "learned", "oracle") is None
 
 
 def test_two_runs_are_compared_pick_by_pick(tmp_path):

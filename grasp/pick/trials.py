@@ -216,7 +216,8 @@ def run_trials(host: str, count: int, seed: int, methods: list[str], camera_yaml
                     outcome = classify(record, before, world.tubes())
                     results[name].add(outcome, record)
                     append_record(outcomes_log, {"trial": trial, "seed": trial_seed, "method": name,
-                                                 "views": views, "outcome": outcome, "record": record, "machine": machine,
+                                                 "views": views, "outcome": outcome, "record": record,
+                                                 "machine": machine,
                                                  "late_physics_cycles": world.physics()["late_cycles"] - late_before})
                     if on_pick is not None:
                         on_pick(trial, name, outcome, record)
@@ -235,6 +236,28 @@ def summaries_from_outcomes(path, methods=None, seeds=None, views: str | None = 
             results.setdefault(entry["method"], MethodResult(entry["method"])).add(entry["outcome"], entry["record"])
     order = [m for m in PICK_METHODS if m in results]
     return [results[m].summary() for m in order]
+
+
+def paired_test(path, method_a: str, method_b: str, seeds=None, views: str | None = None) -> dict | None:
+    """McNemar's exact test between two methods' picks of the same cells in an outcomes log (pairs matched by
+    cell seed): the cells both, only a, only b and neither picked, and the two-sided p-value of the split of the
+    discordant cells; None when no cell has both."""
+    from scipy.stats import binomtest
+
+    success = {}
+    for entry in read_records(path):
+        if entry["method"] in (method_a, method_b) and (seeds is None or entry["seed"] in seeds) \
+                and (views is None or entry.get("views", "1") == views):
+            success[entry["seed"], entry["method"]] = entry["outcome"] == "success"
+    cells = sorted({seed for seed, _ in success if (seed, method_a) in success and (seed, method_b) in success})
+    if not cells:
+        return None
+    pairs = [(success[seed, method_a], success[seed, method_b]) for seed in cells]
+    only_a, only_b = sum(a and not b for a, b in pairs), sum(b and not a for a, b in pairs)
+    p_value = binomtest(only_a, only_a + only_b, 0.5).pvalue if only_a + only_b else 1.0
+    return {"methods": [method_a, method_b], "cells": len(cells), "both": sum(a and b for a, b in pairs),
+            "only_a": only_a, "only_b": only_b, "neither": sum(not a and not b for a, b in pairs),
+            "p_value": float(p_value)}
 
 
 def outcome_changes(log_a, log_b) -> tuple[int, list[tuple[int, str, str, str]]]:
