@@ -106,7 +106,8 @@ def test_locate_tubes_lists_every_hole_and_finds_tubes_at_their_true_holes(recor
     print(f"\n{len(truth)} tubes; {len(present)} holes declared occupied, {len(near)} of them within 3 mm "
           f"horizontally of the true top")
     assert len(near) >= 2
-    assert all(h["sigma_horizontal_m"] > 0 and set(h["view_weights"]) <= {"a", "b"} for h in present)
+    bad = [h for h in present if not (h["sigma_horizontal_m"] > 0 and set(h["view_weights"]) <= {"a", "b"})]
+    assert not bad, [(h["sigma_horizontal_m"], h["view_weights"]) for h in bad]
 
 
 def test_the_table_names_the_holes_with_a_tube_and_counts_the_empty_ones(copied, capsys):

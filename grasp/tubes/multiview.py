@@ -245,18 +245,48 @@ def _perturbed(view: View, handeye_delta=None, robot_delta=None) -> View:
                 view.robot_sigma_m, view.robot_sigma_rad, view.frame)
 
 
-def _pose_covariance(theta, views: dict, sightings: list, hole: Hole, length_m: float, J) -> np.ndarray:
-    """The parameters' covariance from the views' pose uncertainty, through the fit's normal equations: the
-    hand-eye error is one perturbation shared by every view, the robot's one per view."""
+def _prior_information(hole: Hole) -> np.ndarray:
+    """A weak prior (information matrix, 6 x 6) on the parameters from what the hole allows: the top within the
+    hole's half side across, within the tallest tube up, the tilt within its largest, the radius within its
+    range. It keeps a direction the views do not observe at the prior's sigma rather than at zero."""
+    sigmas = [hole.half_side_m, hole.half_side_m, 0.1, np.tan(hole.max_tilt_rad), np.tan(hole.max_tilt_rad),
+              (hole.radius_range_m[1] - hole.radius_range_m[0]) / 2]
+    return np.diag(1.0 / np.square(sigmas))
+
+
+def _robust_scale(residuals) -> np.ndarray:
+    """The rows' scale of the covariance: the square roots of scipy's robust Gauss-Newton factor sqrt(rho' +
+    2 rho'' z) (0 beyond one CAUCHY_SCALE) and of the Cauchy weight 1 / (1 + z), z = (r / CAUCHY_SCALE)^2.
+    Weighing twice is conservative: residuals that the loss has cut down inform the covariance little, so that
+    views which disagree (a stale mount) leave a larger sigma."""
+    z = (np.asarray(residuals) / CAUCHY_SCALE) ** 2
+    return np.sqrt(np.maximum((1.0 - z) / (1.0 + z) ** 2, 0.0) / (1.0 + z))
+
+
+def _jacobian(theta, views: dict, sightings: list, hole: Hole, length_m: float, base) -> np.ndarray:
+    """The residuals' Jacobian (forward differences) at theta."""
+    steps = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-7])
+    return np.column_stack([(_residuals(theta + np.eye(6)[k] * steps[k], views, sightings, hole, length_m) - base)
+                            / steps[k] for k in range(6)])
+
+
+def _fit_covariance(J_weighted, hole: Hole) -> np.ndarray:
+    """The parameters' covariance from the weighted Jacobian and the hole's prior."""
+    return np.linalg.inv(J_weighted.T @ J_weighted + _prior_information(hole))
+
+
+def _pose_covariance(theta, views: dict, sightings: list, hole: Hole, length_m: float, J_weighted) -> np.ndarray:
+    """The parameters' covariance from the views' pose uncertainty, through the fit's weighted normal equations
+    (J_weighted: the Jacobian with its rows scaled by _robust_scale): the hand-eye error is one perturbation
+    shared by every view, the robot's one per view."""
     used = {s.view for s in sightings}
-    H = J.T @ J
-    H_inv = np.linalg.pinv(H)
+    H_inv = _fit_covariance(J_weighted, hole)
     covariance = np.zeros((6, 6))
     base = _residuals(theta, views, sightings, hole, length_m)
 
     def sensitivity(changed: dict, step: float) -> np.ndarray:
         r = _residuals(theta, {**views, **changed}, sightings, hole, length_m)
-        return -H_inv @ (J.T @ ((r - base) / step))
+        return -H_inv @ (J_weighted.T @ ((r - base) / step))
 
     sample = views[next(iter(used))]
     handeye_sigmas = [sample.handeye_sigma_m] * 3 + [sample.handeye_sigma_rad] * 3
@@ -309,11 +339,12 @@ def fuse_tube(views, sightings, hole: Hole, length_m: float, start=None, min_vie
     theta = fit.x
     residuals = _residuals(theta, views, sightings, hole, length_m)
     weights = 1.0 / (1.0 + (residuals / CAUCHY_SCALE) ** 2)
-    J = fit.jac * np.sqrt(weights)[:, None]
+    scale = _robust_scale(residuals)
+    J = _jacobian(theta, views, sightings, hole, length_m, residuals) * scale[:, None]
     dof = max(len(residuals) - len(theta), 1)
     variance_factor = float(np.sum(weights * residuals ** 2) / dof)
     # Views that disagree more than their sigmas say (a stale hand-eye, a loose mount) scale every part.
-    covariance = (np.linalg.pinv(J.T @ J) + _pose_covariance(theta, views, sightings, hole, length_m, J)) \
+    covariance = (_fit_covariance(J, hole) + _pose_covariance(theta, views, sightings, hole, length_m, J)) \
         * max(variance_factor, 1.0)
     view_weights, start_index = {}, 0
     for sighting in sightings:
@@ -335,11 +366,10 @@ def predicted_covariance(estimate: TubeEstimate, views, sightings, hole: Hole, l
     views = {view.name: view for view in views}
     theta = np.array([*estimate.top_m, estimate.axis[0] / estimate.axis[2], estimate.axis[1] / estimate.axis[2],
                       estimate.radius_m])
-    steps = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-7])
     base = _residuals(theta, views, sightings, hole, length_m)
-    J = np.column_stack([(_residuals(theta + np.eye(6)[k] * steps[k], views, sightings, hole, length_m) - base)
-                         / steps[k] for k in range(6)])
-    return np.linalg.pinv(J.T @ J) + _pose_covariance(theta, views, sightings, hole, length_m, J)
+    scale = _robust_scale(base)
+    J = _jacobian(theta, views, sightings, hole, length_m, base) * scale[:, None]
+    return _fit_covariance(J, hole) + _pose_covariance(theta, views, sightings, hole, length_m, J)
 
 
 def sighting_of(view: View, top, axis, radius_m: float, length_m: float, visible_m: float, samples: int = 12,
