@@ -40,6 +40,7 @@ TOP_END_SIGMA_M = 0.001  # a run end's 1-sigma (m)
 RADIUS_SIGMA_M = 0.0005  # the radius's 1-sigma (m) as a view's top height sees it
 TOP_AGREE_M = 0.003  # two views' tops this close agree
 TOP_REFINE_M = 0.003  # the rim search's reach around the agreed top (m)
+TOP_NEAR_END_M = 0.004  # the rim crossings count this near some view's silhouette end (m)
 
 
 def _bilinear(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
@@ -317,6 +318,12 @@ def _sightings_along(views, masks: dict, boundaries: dict, depths: dict, hole: H
     any_look = next(iter(looks.values()))[1]
     rims = _rim_crossings(looks, radius_m)
     if rims is not None:
+        if tops:  # the top is where some view's silhouette ends (the one with nothing behind the tube)
+            near_end = np.zeros(len(rims), bool)
+            for height, _ in tops.values():
+                near_end |= np.abs(any_look.heights - height) <= TOP_NEAR_END_M
+            if (rims * near_end).any():
+                rims = rims * near_end
         top_index = _refined_top(looks, hole, int(np.argmax(rims)), TOP_REFINE_M)
     elif tops:
         chosen = _lowest_agreed([height for height, _ in tops.values()])
