@@ -6,11 +6,16 @@
    does them. Median over the seeds, per method; goal <= 300 ms. Reference: the same with the planner proving
    every RRT and shortcut edge (the planner before issue 12's speed-up). One unmeasured frame (seed 0) is run
    first by both (the first run of a process loads the cue model's session); the measured frames are new to both.
+3. More views (with --views K, a method with cues): after the viewing pose's frame, the target's top is fused
+   over up to K views, each next one the candidate pose grasp.pick.more_views ranks first (no reachability
+   check offline), each rendered by the cell's camera model: the per-view perception (completion and cues), the
+   fusion and the choice of the next view, against the single-view perception of the same frame; goals: perception
+   per view <= 250 ms, fusion <= 50 ms. Also the target's fused top error after each view.
 2. Pick cycle (with --cell): whole picks in the simulated cell (ur_rtde, PGI over Modbus RTU, camera port),
    executed by `grasp pick`'s servoJ streams and by the naive executor that stops at every waypoint (moveJ to each,
    URScript's default speed and acceleration); the execution time of both, same worlds, same plans' waypoints.
 
-Run: .venv/bin/python bench/pick.py [--seeds 5] [--method fdc] [--cell 127.0.0.157]
+Run: .venv/bin/python bench/pick.py [--seeds 5] [--method fdc] [--cell 127.0.0.157] [--views 4 --method oracle]
 """
 
 from __future__ import annotations
@@ -152,18 +157,78 @@ def bench_cycle(host: str, seeds, method_name) -> None:
               f"{naive:.2f} s ({ours / naive:.2f} x naive)")
 
 
+def bench_views(seeds, method_name: str, views: int) -> None:
+    """Part 3 (see the module docstring)."""
+    from grasp.pick import more_views
+    from grasp.pick.perception import complete_frame
+    from sim.cell.world import CAP_TOP_M
+
+    method = completion_method(method_name)
+    stages = {"perception per view": [], "fusion": [], "next-view choice": [], "single-view perception": []}
+    errors = {k: [] for k in range(1, views + 1)}
+    for seed in seeds:
+        world, layout, arm, q_view, intrinsics, frame = view_frame(seed)
+        poses = [(t, world.start_pose(t)) for t in world.tubes]
+        tops = np.array([T[:3, 3] + T[:3, 2] * (t.length_m + (CAP_TOP_M if t.capped else 0.0)) for t, T in poses])
+        T_base_ee = arm.forward(q_view) @ np.linalg.inv(arm.T_flange_tcp)
+        clock = time.perf_counter()
+        try:
+            perception = perceive(method, frame.rgb, frame.depth_m, intrinsics, T_base_ee, world.T_ee_cam, SIGMA_T,
+                                  SIGMA_R, frame.truth, rack=layout.source.description(),
+                                  T_base_rack=layout.source.T_base_rack)
+        except PickFailed:
+            continue
+        stages["single-view perception"].append(time.perf_counter() - clock)
+        target = nearest_first(perception.tubes, arm.forward(q_view)[:2, 3])[0]
+        row, col = more_views.nearest_hole(layout.source, target.top_base_m)
+        cues, T_next, name = [], T_base_ee, "first"
+        candidates = more_views.candidate_poses(layout.source, world.T_ee_cam)
+        for count in range(1, views + 1):
+            view_frame_k = frame if count == 1 else render_frame(world, poses, T_next @ world.T_ee_cam, intrinsics,
+                                                                 np.random.default_rng([seed, count]))
+            clock = time.perf_counter()
+            depth, frame_cues = complete_frame(method, view_frame_k.rgb, view_frame_k.depth_m, intrinsics,
+                                               view_frame_k.truth)
+            stages["perception per view"].append(time.perf_counter() - clock)
+            view = more_views.capture_view(name, intrinsics, T_next, world.T_ee_cam, SIGMA_T, SIGMA_R)
+            cues.append(more_views.cues_of_view(view, frame_cues, depth))
+            clock = time.perf_counter()
+            result = more_views.fuse_target(cues, layout.source, row, col)
+            stages["fusion"].append(time.perf_counter() - clock)
+            if result.present:
+                errors[count].append(np.linalg.norm(tops - result.estimate.top_m, axis=1).min())
+            if count == views:
+                break
+            clock = time.perf_counter()
+            name, T_next, _ = more_views.ranked_candidates(result, cues, candidates, intrinsics, world.T_ee_cam,
+                                                           SIGMA_T, SIGMA_R)[0]
+            stages["next-view choice"].append(time.perf_counter() - clock)
+    medians = {k: 1e3 * float(np.median(v)) if v else float("nan") for k, v in stages.items()}
+    print(f"{method_name} with up to {views} views, medians over {len(seeds)} worlds: " +
+          ", ".join(f"{k} {v:.0f} ms" for k, v in medians.items()))
+    reference = medians["single-view perception"]
+    print(f"  perception per view goal <= 250 ms: {'met' if medians['perception per view'] <= 250 else 'MISSED'} "
+          f"({medians['perception per view'] / reference:.2f} x the single-view perception); fusion goal <= 50 ms: "
+          f"{'met' if medians['fusion'] <= 50 else 'MISSED'} ({medians['fusion'] / reference:.2f} x)")
+    print("  target's fused top error (nearest true top), median: " +
+          ", ".join(f"{k} views {1e3 * np.median(v):.2f} mm ({len(v)} present)" for k, v in errors.items() if v))
+
+
 def main() -> int:
     """Run the benchmarks and print the load average before and after."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--method", default="fdc")
     parser.add_argument("--cell", help="loopback host for the pick-cycle part (omitted: part 1 only)")
+    parser.add_argument("--views", type=int, help="the more-views part with up to this many views")
     args = parser.parse_args()
     print(f"load average before: {load_average()} on {os.cpu_count()} cores")
     seeds = list(range(1, args.seeds + 1))
     bench_frames(seeds, args.method)
     if args.cell:
         bench_cycle(args.cell, seeds[:3], args.method)
+    if args.views:
+        bench_views(seeds, args.method, args.views)
     print(f"load average after: {load_average()}")
     return 0
 
