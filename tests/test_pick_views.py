@@ -69,6 +69,17 @@ def test_more_views_are_taken_logged_and_used_only_when_they_confirm_the_first(c
     looks_colour = np.all(top_view == (200, 0, 200), axis=2)  # the views' crosses and the fused top's ellipse
     assert looks_colour.sum() > 20
 
+def test_a_method_without_cues_or_a_dry_run_takes_one_view_and_says_why(cell, verified, tmp_path):
+    camera, handeye = verified
+    for extra, note in ((["--method", "fdc", "--dry-run"], "a dry run"), (["--method", "raw"], "raw has no cues")):
+        run_cli("pick", "--robot", HOST, "--gripper", HOST, "--camera", f"sim:{HOST}", "--intrinsics", camera,
+                "--handeye", handeye, "--log", tmp_path / "picks.jsonl", "--png-dir", tmp_path / "png",
+                "--views", "3", *extra, script="grasp", timeout=300)
+        record = read_records(tmp_path / "picks.jsonl")[-1]
+        assert note in record.get("views_note", ""), record.get("views_note")
+        assert "looks" not in record
+
+
 @pytest.mark.parametrize("value", ["0", "-2", "many"])
 def test_a_bad_view_count_is_one_line_exit_2(tmp_path, value):
     camera = tmp_path / "camera.yaml"

@@ -385,6 +385,11 @@ def pick_once(session: PickSession) -> dict:
     timings: dict = {}
     outcome = {"ok": False, "cause": None, "message": ""}
     capture = perception = plan = true_tubes = unplanned = None
+    more_looks = _views_budget(session.request.views) > 1
+    if more_looks and (session.method.cues is None or session.request.dry_run):  # nothing to fuse, or to move
+        record["views_note"] = ("a dry run moves to no further view" if session.request.dry_run else
+                                f"{session.method.name} has no cues to fuse: one view")
+        more_looks = False
     try:
         for attempt, tilt_rad in enumerate(VIEW_TILTS_RAD):
             last_view = attempt == len(VIEW_TILTS_RAD) - 1
@@ -395,8 +400,7 @@ def pick_once(session: PickSession) -> dict:
             if unplanned is not None:  # nothing has moved since the view that left no plan: use both
                 perception = merge_views(unplanned, perception)
             q_start, target = capture.q_rad, None
-            if _views_budget(session.request.views) > 1 and perception.cues is not None \
-                    and not session.request.dry_run:
+            if more_looks:
                 perception, q_start, looks = _look_again(session, perception, capture, timings)
                 record.setdefault("looks", []).append(looks)
                 target = perception.tubes[0] if looks["used"] else None
