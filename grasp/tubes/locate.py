@@ -93,14 +93,15 @@ def locate_hole(cues: list[ViewCues], rack, row: int, col: int, min_views: int |
     needed = min_views if min_views is not None else min(2, len(cues))
     hole = dict(((r, c), h) for r, c, h in rack_holes(rack))[(row, col)]
     estimate, empty = None, set()
-    for _ in range(1 + REFITS):
+    for fit in range(1 + REFITS):
         axis_estimate = None if estimate is None else _axis_line(estimate, hole)
         sightings = sightings_in_hole(views, masks, boundaries, hole, rack.top_z, depths, axis_estimate)
         if estimate is None:  # emptiness is the hole's, seen up its own upright axis, not up a fit's
             empty = {s.view for s in sightings if s.sees_empty}
         sightings = [replace(s, sees_empty=s.view in empty) for s in sightings]
         start = None if estimate is None else _theta(estimate)
-        fused = fuse_tube(views, sightings, hole, START_LENGTH_M, start=start, min_views=needed)
+        fused = fuse_tube(views, sightings, hole, START_LENGTH_M, start=start, min_views=needed,
+                          with_covariance=fit == REFITS)  # the earlier fits only start the next one
         if fused is None:
             break
         estimate = fused

@@ -318,11 +318,12 @@ def _initial(sightings: list, views: dict, hole: Hole, length_m: float) -> np.nd
 
 
 def fuse_tube(views, sightings, hole: Hole, length_m: float, start=None, min_views: int = 2,
-              min_weight: float = 0.5, max_empty_views: int = 0) -> TubeEstimate | None:
+              min_weight: float = 0.5, max_empty_views: int = 0, with_covariance: bool = True) -> TubeEstimate | None:
     """The tube in one hole from its sightings in several views (views: View list; length_m: the tube length the
     start assumes, m). None when nothing was seen. `present` needs min_views views whose mean robust weight is at
     least min_weight, and at most max_empty_views views that see the hole's foot free of glass: an outline that
-    only one view shows, that the views place inconsistently, or that a view sees through, is no tube."""
+    only one view shows, that the views place inconsistently, or that a view sees through, is no tube. Without
+    with_covariance (a fit only to start another from) the covariance is the hole's prior alone."""
     views = {view.name: view for view in views}
     seen_empty = sum(s.sees_empty for s in sightings)
     sightings = [s for s in sightings if s.count > 0]
@@ -339,13 +340,16 @@ def fuse_tube(views, sightings, hole: Hole, length_m: float, start=None, min_vie
     theta = fit.x
     residuals = _residuals(theta, views, sightings, hole, length_m)
     weights = 1.0 / (1.0 + (residuals / CAUCHY_SCALE) ** 2)
-    scale = _robust_scale(residuals)
-    J = _jacobian(theta, views, sightings, hole, length_m, residuals) * scale[:, None]
     dof = max(len(residuals) - len(theta), 1)
     variance_factor = float(np.sum(weights * residuals ** 2) / dof)
-    # Views that disagree more than their sigmas say (a stale hand-eye, a loose mount) scale every part.
-    covariance = (_fit_covariance(J, hole) + _pose_covariance(theta, views, sightings, hole, length_m, J)) \
-        * max(variance_factor, 1.0)
+    if with_covariance:
+        scale = _robust_scale(residuals)
+        J = _jacobian(theta, views, sightings, hole, length_m, residuals) * scale[:, None]
+        # Views that disagree more than their sigmas say (a stale hand-eye, a loose mount) scale every part.
+        covariance = (_fit_covariance(J, hole) + _pose_covariance(theta, views, sightings, hole, length_m, J)) \
+            * max(variance_factor, 1.0)
+    else:
+        covariance = np.linalg.inv(_prior_information(hole))
     view_weights, start_index = {}, 0
     for sighting in sightings:
         count = sighting.residual_count
