@@ -161,6 +161,8 @@ def bench_views(seeds, method_name: str, views: int) -> None:
     """Part 3 (see the module docstring)."""
     from grasp.pick import more_views
     from grasp.pick.perception import complete_frame
+    from grasp.tubes.locate import ViewCues
+    from grasp.tubes.multiview import View
     from sim.cell.world import CAP_TOP_M
 
     method = completion_method(method_name)
@@ -190,8 +192,8 @@ def bench_views(seeds, method_name: str, views: int) -> None:
             depth, frame_cues = complete_frame(method, view_frame_k.rgb, view_frame_k.depth_m, intrinsics,
                                                view_frame_k.truth)
             stages["perception per view"].append(time.perf_counter() - clock)
-            view = more_views.capture_view(name, intrinsics, T_next, world.T_ee_cam, SIGMA_T, SIGMA_R)
-            cues.append(more_views.cues_of_view(view, frame_cues, depth))
+            view = View.calibrated(name, intrinsics, T_next, world.T_ee_cam, SIGMA_T, SIGMA_R)
+            cues.append(ViewCues.of(view, frame_cues, depth))
             clock = time.perf_counter()
             result = more_views.fuse_target(cues, layout.source, row, col)
             stages["fusion"].append(time.perf_counter() - clock)

@@ -33,6 +33,8 @@ from grasp.pick.planning import (envelope_limits, escape_upwards, furniture_scen
 from grasp.pick.record import append_record, write_pick_png
 from grasp.pick.view_merge import merge_views
 from grasp.robot.errors import RobotError
+from grasp.tubes.locate import ViewCues
+from grasp.tubes.multiview import View
 from grasp.robot.link import RobotLink
 
 SOFTWARE = "grasp-pick 1"
@@ -257,11 +259,10 @@ def _look_again(session: PickSession, perception, capture, timings: dict):
     row, col = more_views.nearest_hole(rack, target.top_base_m)
 
     def view_of(name: str, q_rad, frame):
-        return more_views.capture_view(name, session.intrinsics, _flange_pose(session.kinematics, q_rad),
-                                       session.T_ee_cam, session.sigma_t, session.sigma_r, frame)
+        return View.calibrated(name, session.intrinsics, _flange_pose(session.kinematics, q_rad), session.T_ee_cam,
+                               session.sigma_t, session.sigma_r, frame)
 
-    cues = [more_views.cues_of_view(view_of("first", capture.q_rad, capture.frame), perception.cues,
-                                 perception.depth_m)]
+    cues = [ViewCues.of(view_of("first", capture.q_rad, capture.frame), perception.cues, perception.depth_m)]
     log = more_views.LookLog(views=[_view_entry("first", cues[0].view, capture.q_rad)])
     result = more_views.fuse_target(cues, rack, row, col)
     log.fused.append(more_views.fused_entry(result, 1))
@@ -284,7 +285,7 @@ def _look_again(session: PickSession, perception, capture, timings: dict):
         depth, extra_cues = complete_frame(session.method, extra.frame.rgb, extra.frame.depth_m, session.intrinsics,
                                            truth)
         q_now = np.asarray(extra.q_rad)
-        cues.append(more_views.cues_of_view(view_of(name, extra.q_rad, extra.frame), extra_cues, depth))
+        cues.append(ViewCues.of(view_of(name, extra.q_rad, extra.frame), extra_cues, depth))
         log.views.append(_view_entry(name, cues[-1].view, extra.q_rad))
         result = more_views.fuse_target(cues, rack, row, col)
         log.fused.append(more_views.fused_entry(result, len(cues)))

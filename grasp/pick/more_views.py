@@ -22,7 +22,6 @@ from grasp.tubes.multiview import View, predicted_covariance, sighting_of
 
 MAX_VIEWS = 4  # `--views auto` looks at most this often
 SIGMA_GOAL_M = (0.0003, 0.0005)  # the target's top 1-sigma that ends the looking: horizontal, vertical
-ROBOT_REPEATABILITY_M, ROBOT_REPEATABILITY_RAD = 1e-4, 1e-4  # a UR5's pose repeatability (1-sigma)
 CANDIDATE_DISTANCE_M = 0.36  # camera to the rack's top centre
 CANDIDATE_ELEVATIONS_RAD = (np.radians(55.0), np.radians(70.0))
 CANDIDATE_AZIMUTHS_RAD = tuple(np.radians(np.arange(0.0, 360.0, 45.0)))
@@ -52,22 +51,6 @@ def candidate_poses(rack: RackLayout, T_ee_cam) -> list[tuple[str, np.ndarray]]:
             name = f"el{np.degrees(elevation):.0f}-az{np.degrees(azimuth):.0f}"
             out.append((name, look_at(eye, centre) @ invert(T_ee_cam)))
     return out
-
-
-def capture_view(name: str, intrinsics, T_base_ee, T_ee_cam, sigma_translation_m: float, sigma_rotation_rad: float,
-                 frame=None) -> View:
-    """A View of a capture: its flange pose at the capture time and the verified hand-eye with its 1-sigmas
-    (scalars: the largest per-axis ones, m and rad)."""
-    return View(name, intrinsics, np.asarray(T_base_ee, dtype=float), np.asarray(T_ee_cam, dtype=float),
-                float(np.max(sigma_translation_m)), float(np.max(sigma_rotation_rad)), ROBOT_REPEATABILITY_M,
-                ROBOT_REPEATABILITY_RAD, frame)
-
-
-def cues_of_view(view: View, cues, depth_m) -> ViewCues:
-    """The fusion's input from a view and its cues (grasp.depth.cues.Cues) and completed depth (m)."""
-    return ViewCues(view, np.asarray(cues.mask, dtype=np.float32), np.asarray(cues.boundary_probability,
-                                                                             dtype=np.float32),
-                    np.asarray(depth_m, dtype=np.float32))
 
 
 def nearest_hole(rack: RackLayout, point_base_m) -> tuple[int, int]:
@@ -100,7 +83,7 @@ def ranked_candidates(result: HoleResult, cues: list[ViewCues], candidates, intr
     for name, T_base_ee in candidates:
         if name in used:
             continue
-        view = capture_view(name, intrinsics, T_base_ee, T_ee_cam, sigma_translation_m, sigma_rotation_rad)
+        view = View.calibrated(name, intrinsics, T_base_ee, T_ee_cam, sigma_translation_m, sigma_rotation_rad)
         if result.estimate is None:
             centre_dirs = [c.view.T_base_cam[:3, 2][:2] for c in cues]
             mine = view.T_base_cam[:3, 2][:2]

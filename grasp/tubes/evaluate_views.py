@@ -23,7 +23,7 @@ from calib.files import load_mapping
 from calib.transforms import from_ur_pose, invert
 from grasp.depth.dataset import load_frame, open_dataset
 from grasp.pick.layout import RackLayout, layout_from_mapping
-from grasp.tubes.locate import ViewCues, completed_with_cues, locate_tubes
+from grasp.tubes.locate import ViewCues, locate_tubes, view_cues
 from grasp.tubes.multiview import View
 
 SCENE_SUFFIX = "-scene.yaml"
@@ -72,11 +72,9 @@ def scene_cues(dataset, scene: MultiViewScene, method, T_ee_cam, handeye_delta, 
     out = []
     for prefix, T_world_cam, _ in scene.views:
         frame = load_frame(dataset, files[prefix])
-        depth, cues = completed_with_cues(method, frame)
-        view = View(prefix, frame.intrinsics, T_world_cam @ invert(T_ee_cam), T_ee_cam_used, handeye_sigma[0],
-                    handeye_sigma[1], 1e-4, 1e-4)
-        out.append(ViewCues(view, np.asarray(cues.mask, dtype=np.float32),
-                            np.asarray(cues.boundary_probability, dtype=np.float32), depth))
+        view = View.calibrated(prefix, frame.intrinsics, T_world_cam @ invert(T_ee_cam), T_ee_cam_used,
+                               handeye_sigma[0], handeye_sigma[1])
+        out.append(view_cues(method, view, frame))
     return out
 
 

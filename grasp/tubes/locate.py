@@ -31,6 +31,12 @@ class ViewCues:
     boundary: np.ndarray
     depth_m: np.ndarray | None = None
 
+    @classmethod
+    def of(cls, view: View, cues, depth_m) -> "ViewCues":
+        """The fusion's input from a view, its cues (grasp.depth.cues.Cues) and its completed depth (m)."""
+        return cls(view, np.asarray(cues.mask, dtype=np.float32),
+                   np.asarray(cues.boundary_probability, dtype=np.float32), np.asarray(depth_m, dtype=np.float32))
+
 
 @dataclass(frozen=True)
 class HoleResult:
@@ -61,17 +67,19 @@ class HoleResult:
         return out
 
 
+def rack_hole(rack, row: int, col: int, description=None) -> Hole:
+    """Hole (row, col) of a RackLayout in the base frame (description: the rack's, when already at hand)."""
+    description = description or rack.description()
+    floor = rack.slot_top(row, col) - rack.T_base_rack[:3, 2] * rack.depth_m
+    return Hole(floor, description.hole_radius_m, tuple(description.tube_radius_m),
+                np.radians(description.max_tilt_deg))
+
+
 def rack_holes(rack) -> list[tuple[int, int, Hole]]:
     """The holes of a RackLayout in the base frame: (row, col, Hole) row by row."""
     description = rack.description()
-    down = rack.T_base_rack[:3, 2] * rack.depth_m
-    holes = []
-    for row in range(rack.rows):
-        for col in range(rack.cols):
-            floor = rack.slot_top(row, col) - down
-            holes.append((row, col, Hole(floor, description.hole_radius_m, tuple(description.tube_radius_m),
-                                         np.radians(description.max_tilt_deg))))
-    return holes
+    return [(row, col, rack_hole(rack, row, col, description)) for row in range(rack.rows)
+            for col in range(rack.cols)]
 
 
 def locate_tubes(cues: list[ViewCues], rack, min_views: int | None = None) -> list[HoleResult]:
@@ -91,7 +99,7 @@ def locate_hole(cues: list[ViewCues], rack, row: int, col: int, min_views: int |
     boundaries = {c.view.name: c.boundary for c in cues if c.boundary is not None}
     depths = {c.view.name: c.depth_m for c in cues if c.depth_m is not None}
     needed = min_views if min_views is not None else min(2, len(cues))
-    hole = dict(((r, c), h) for r, c, h in rack_holes(rack))[(row, col)]
+    hole = rack_hole(rack, row, col)
     estimate, empty = None, set()
     for fit in range(1 + REFITS):
         axis_estimate = None if estimate is None else _axis_line(estimate, hole)
@@ -137,5 +145,4 @@ def view_cues(method, view: View, frame) -> ViewCues:
     if method.cues is None:
         raise ValueError(f"method {method.name} has no cues: tubes are located from a mask and boundaries")
     depth, cues = completed_with_cues(method, frame)
-    return ViewCues(view, np.asarray(cues.mask, dtype=np.float32),
-                    np.asarray(cues.boundary_probability, dtype=np.float32), depth)
+    return ViewCues.of(view, cues, depth)

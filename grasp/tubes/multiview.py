@@ -36,6 +36,7 @@ from grasp.depth.camera import Intrinsics
 
 CAUCHY_SCALE = 2.5  # residuals are in sigmas: beyond about 2.5 sigmas a residual's pull is cut down
 POSE_STEP = (1e-6, 1e-6)  # finite-difference steps of a pose perturbation: translation (m), rotation (rad)
+UR_REPEATABILITY_M, UR_REPEATABILITY_RAD = 1e-4, 1e-4  # a UR5's pose repeatability (+-0.1 mm) as a 1-sigma
 FIT_TOLERANCE = 1e-6  # relative change of the cost and the parameters that ends a fit (scaled: 10 nm in the top)
 PARAMETERS = ("top_x_m", "top_y_m", "top_z_m", "tilt_x", "tilt_y", "radius_m")
 
@@ -59,6 +60,15 @@ class View:
 
     def __post_init__(self):
         object.__setattr__(self, "_T_base_cam", np.asarray(self.T_base_ee) @ np.asarray(self.T_ee_cam))
+
+    @classmethod
+    def calibrated(cls, name: str, intrinsics: Intrinsics, T_base_ee, T_ee_cam, sigma_translation_m,
+                   sigma_rotation_rad, frame=None) -> "View":
+        """A capture through a hand-eye calibration: its flange pose at the capture time, T_ee_cam with its
+        1-sigmas (per axis or scalar; the largest is taken, m and rad) and a UR5's repeatability as the robot's."""
+        return cls(name, intrinsics, np.asarray(T_base_ee, dtype=float), np.asarray(T_ee_cam, dtype=float),
+                   float(np.max(sigma_translation_m)), float(np.max(sigma_rotation_rad)), UR_REPEATABILITY_M,
+                   UR_REPEATABILITY_RAD, frame)
 
     @property
     def T_base_cam(self) -> np.ndarray:

@@ -46,8 +46,6 @@ from grasp.tubes.multiview import View
 
 FRAMES_FILE, IMAGES_FOLDER, DEPTH_FOLDER, LAYOUT_FILE = "frames.yaml", "images", "depth", "layout.yaml"
 DEFAULT_ROBOT = "ur5"
-ROBOT_SIGMA_M = 1e-4  # the UR5's repeatability, +-0.1 mm, as each view's own 1-sigma of the flange position
-ROBOT_SIGMA_RAD = 1e-4  # and of the flange's rotation (rad)
 POSE_AGREEMENT_M, POSE_AGREEMENT_RAD = 1e-3, 0.01  # how far a frame's poses (q_rad, T_base_ee, flange_pose) may differ
 ORTHONORMAL_TOLERANCE = 1e-4  # a stated T_base_ee's rotation may be this far from orthonormal (rounded numbers)
 
@@ -153,8 +151,8 @@ def undistorted(rgb: np.ndarray, depth_m: np.ndarray, intrinsics: Intrinsics, di
 
 def read_views(frames_dir, intrinsics_path, handeye_path) -> list[tuple[View, RgbdFrame]]:
     """Every recorded view of frames_dir (the folder format of the module docstring) as a View through the
-    eye-in-hand calibration of handeye_path (its T_ee_cam and largest per-axis 1-sigmas; the robot's
-    repeatability ROBOT_SIGMA_M / ROBOT_SIGMA_RAD) with its undistorted RgbdFrame (also View.frame).
+    eye-in-hand calibration of handeye_path (View.calibrated: its T_ee_cam and largest per-axis 1-sigmas, a UR5's
+    repeatability) with its undistorted RgbdFrame (also View.frame).
     InputError naming the file on any bad input."""
     frames_dir = Path(frames_dir)
     frames_path = frames_dir / FRAMES_FILE
@@ -188,8 +186,8 @@ def read_views(frames_dir, intrinsics_path, handeye_path) -> list[tuple[View, Rg
         rgb, depth = undistorted(rgb, depth, intrinsics, distortion)
         name = Path(image).stem
         frame = RgbdFrame(name, rgb, depth, intrinsics)
-        view = View(name, intrinsics, T_base_ee, handeye.X, float(np.max(handeye.sigma_translation_m)),
-                    float(np.max(handeye.sigma_rotation_rad)), ROBOT_SIGMA_M, ROBOT_SIGMA_RAD, frame)
+        view = View.calibrated(name, intrinsics, T_base_ee, handeye.X, handeye.sigma_translation_m,
+                               handeye.sigma_rotation_rad, frame)
         pairs.append((view, frame))
     return pairs
 
