@@ -1296,6 +1296,8 @@ def cmd_pick(args) -> int:
 
 
 def cmd_trials(args) -> int:
+    from pathlib import Path
+
     from grasp.pick.trials import available_methods, format_table, paired_test, run_trials
 
     methods = available_methods(args.method)
@@ -1310,8 +1312,6 @@ def cmd_trials(args) -> int:
     camera = args.intrinsics or sample_camera_file(args.out)
     summaries = run_trials(args.host, args.count, args.seed, methods, camera, args.out, progress, args.resume,
                            args.views)
-    from pathlib import Path
-
     paired = paired_test(Path(args.out) / "outcomes.jsonl", "learned", "geometric",
                          range(args.seed, args.seed + args.count), args.views) \
         if {"learned", "geometric"} <= set(methods) else None

@@ -107,7 +107,7 @@ def locate_hole(cues: list[ViewCues], rack, row: int, col: int, min_views: int |
         if estimate is None:  # emptiness is the hole's, seen up its own upright axis, not up a fit's
             empty = {s.view for s in sightings if s.sees_empty}
         sightings = [replace(s, sees_empty=s.view in empty) for s in sightings]
-        start = None if estimate is None else _theta(estimate)
+        start = None if estimate is None else estimate.theta
         fused = fuse_tube(views, sightings, hole, START_LENGTH_M, start=start, min_views=needed,
                           with_covariance=fit == REFITS)  # the earlier fits only start the next one
         if fused is None:
@@ -120,12 +120,6 @@ def _axis_line(estimate: TubeEstimate, hole: Hole) -> tuple:
     """(foot on the hole's floor, unit axis, radius) of a fitted tube (base, m)."""
     foot = estimate.top_m - estimate.axis * (estimate.top_m[2] - hole.floor_centre_m[2]) / estimate.axis[2]
     return foot, estimate.axis, estimate.radius_m
-
-
-def _theta(estimate: TubeEstimate) -> np.ndarray:
-    """The fit's parameters (multiview.PARAMETERS) of an estimate."""
-    return np.array([*estimate.top_m, estimate.axis[0] / estimate.axis[2], estimate.axis[1] / estimate.axis[2],
-                     estimate.radius_m])
 
 
 def completed_with_cues(method, frame) -> tuple[np.ndarray, object]:

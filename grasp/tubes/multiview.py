@@ -137,6 +137,11 @@ class TubeEstimate:
     present: bool
 
     @property
+    def theta(self) -> np.ndarray:
+        """The fit's parameters (PARAMETERS) of the estimate."""
+        return np.array([*self.top_m, self.axis[0] / self.axis[2], self.axis[1] / self.axis[2], self.radius_m])
+
+    @property
     def tilt_rad(self) -> float:
         """The axis's angle from vertical (rad)."""
         return float(np.arccos(np.clip(self.axis[2], -1.0, 1.0)))
@@ -378,8 +383,7 @@ def predicted_covariance(estimate: TubeEstimate, views, sightings, hole: Hole, l
     """The covariance the fit would have at the estimate with these views and sightings (sightings predicted
     from the estimate for views not yet captured): the next-best view is the one that shrinks it most."""
     views = {view.name: view for view in views}
-    theta = np.array([*estimate.top_m, estimate.axis[0] / estimate.axis[2], estimate.axis[1] / estimate.axis[2],
-                      estimate.radius_m])
+    theta = estimate.theta
     base = _residuals(theta, views, sightings, hole, length_m)
     scale = _robust_scale(base)
     J = _jacobian(theta, views, sightings, hole, length_m, base) * scale[:, None]
