@@ -1327,7 +1327,7 @@ def cmd_trials(args) -> int:
 
 
 def add_pick_commands(commands) -> None:
-    """`grasp pick` (the executor, issue 12)."""
+    """`grasp pick` and `grasp trials` (the executor and its trials)."""
     from grasp.depth.method_names import PICK_METHODS
 
     pick = commands.add_parser("pick", help="pick a tube: gate, look, complete depth, find tops, plan, grasp, place")

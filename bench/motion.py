@@ -9,7 +9,7 @@
 - RRT-Connect between two poses on either side of the rack (the straight line collides), 20 seeds; goal < 200 ms.
   Shortcutting, the whole plan and the whole grasp plan of each of the 10 tubes are shown too. Reference: the same
   planner with every RRT and shortcut edge proven (`PlanOptions(sampled_edges=False)`, 20 shortcut attempts). Goal
-  for the whole plan: <= 0.35 x the reference (429 -> 150 ms on the quiet machine of issue 12).
+  for the whole plan: <= 0.35 x the reference (429 -> 150 ms on a quiet machine).
 - Spline + TOPP on each plan's shortcut waypoints; goal < 30 ms. The spline's collision proof is timed apart.
   Reference: stock toppra (its SplineInterpolator, default collocation TOPPRA) on the same waypoints.
 - Durations: the TOPP trajectory against a naive move through the same waypoints, each segment a synchronised

@@ -4,7 +4,7 @@
    seeded world (offline, no processes), then depth completion, the tube-top finder (over the source rack placed
    by its layout pose), the base mapping and the full grasp-and-place plan of the chosen tube, as `grasp pick`
    does them. Median over the seeds, per method; goal <= 300 ms. Reference: the same with the planner proving
-   every RRT and shortcut edge (the planner before issue 12's speed-up). One unmeasured frame (seed 0) is run
+   every RRT and shortcut edge (the planner before its sampled-edge speed-up). One unmeasured frame (seed 0) is run
    first by both (the first run of a process loads the cue model's session); the measured frames are new to both.
 3. More views (with --views K, a method with cues): after the viewing pose's frame, the target's top is fused
    over up to K views, each next one the candidate pose grasp.pick.more_views ranks first (no reachability

@@ -112,7 +112,7 @@ def test_a_good_fit_passes_its_verdict(tmp_path):
 
 
 def test_five_views_get_the_simplest_model_they_support_and_say_so(left_glob, tmp_path):
-    """The issue's 5-view case: no model option given, so the model is chosen by held-out views and named."""
+    """The 5-view case of the requirements: no model option given, so the model is chosen by held-out views and named."""
     folder = tmp_path / "five"
     folder.mkdir()
     for path in list_images(left_glob)[:5]:

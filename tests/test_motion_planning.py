@@ -1,4 +1,4 @@
-"""Planning in the 10-tube rack scene: RRT-Connect, shortcut, checked spline, TOPP (the issue's must-show).
+"""Planning in the 10-tube rack scene: RRT-Connect, shortcut, checked spline, TOPP (what it must show).
 
 Start and goal hold the gripper 20 mm below the tube tops on either side of the rack, so the straight joint-space
 line sweeps through the tubes.

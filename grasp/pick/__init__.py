@@ -1,4 +1,4 @@
-"""The grasp executor: from a camera frame to a tube in the gripper and into its destination slot (issue 12).
+"""The grasp executor: from a camera frame to a tube in the gripper and into its destination slot.
 
     session = open_session(PickRequest(robot_host, gripper_host, "sim:127.0.0.140", camera_yaml, handeye_yaml))
     record = pick_once(session)      # one JSON-ready record, also appended to the log
