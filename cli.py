@@ -976,7 +976,8 @@ def add_perception_commands(commands) -> None:
     training.add_argument("--width", type=num.positive_int, default=12,
                           help="network width (channels of the first level)")
     training.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
-    training.add_argument("--init", help="start from the weights of an earlier run (its best.pt)")
+    training.add_argument("--init", help="start from the weights of an earlier run (its best.pt) or of an exported "
+                          "model (.onnx, such as data/models/cues.onnx)")
     training.set_defaults(func=cmd_train_cues)
 
     tube_top = commands.add_parser("tube-top", help="list the tube tops in a (completed) depth image")

@@ -80,3 +80,44 @@ def test_shipped_model_matches_its_card():
     card = read_model_card(DEFAULT_MODEL)
     assert card["sha256"] == sha256_file(DEFAULT_MODEL)
     assert card["training_command"].startswith("grasp train-cues")
+
+
+def test_shipped_onnx_model_rebuilds_into_a_trainable_network(frames):
+    """The exported model (batch norms folded) comes back as a CueNet that computes the same outputs in
+    evaluation mode, and nearly the same in training mode, where a batch's statistics replace the measured ones."""
+    from grasp.learning.from_onnx import cuenet_from_onnx
+
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0, 1, (4, 5, 96, 128)).astype(np.float32)
+    model = cuenet_from_onnx(DEFAULT_MODEL, torch.from_numpy(x))
+    assert model.training
+    session = LearnedCues(DEFAULT_MODEL).session()
+    expected = session.run(None, {"input": x})[0]
+    with torch.no_grad():
+        training_mode = model(torch.from_numpy(x)).numpy()
+        evaluation_mode = model.eval()(torch.from_numpy(x[:1])).numpy()
+    assert np.max(np.abs(evaluation_mode - expected[:1])) < 1e-3 * np.max(np.abs(expected))
+    assert np.max(np.abs(training_mode - expected)) < 1e-3 * np.max(np.abs(expected))
+
+
+def test_training_continues_from_an_exported_model(trained, frames, tmp_path):
+    """--init with an .onnx file starts where that model's best epoch ended: before any step, the rebuilt network's
+    validation losses are those of the weights it was exported from."""
+    from grasp.learning.data import FrameStore
+    from grasp.learning.from_onnx import cuenet_from_onnx
+    from grasp.learning.train import evaluate
+
+    model_path, _, _ = trained
+    exported = CueNet(OPTIONS.width)
+    exported.load_state_dict(torch.load(model_path.with_suffix(".training") / "best.pt", weights_only=False)["model"])
+    store = FrameStore([frames])
+    store.refresh()
+    x = torch.from_numpy(np.stack([s.rgb.transpose(2, 0, 1)[:1].repeat(5, 0)[:, :64, :64] for s in store.train])
+                         .astype(np.float32) / 255)
+    rebuilt = evaluate(cuenet_from_onnx(model_path, x), store.validation, OPTIONS)
+    expected = evaluate(exported, store.validation, OPTIONS)
+    assert rebuilt["total"] == pytest.approx(expected["total"], rel=1e-4)
+    assert rebuilt["mask_iou"] == pytest.approx(expected["mask_iou"], abs=1e-3)
+    continued = train([frames], tmp_path / "continued.onnx", TrainingOptions(**{**OPTIONS.__dict__, "epochs": 1}),
+                      initial_weights=model_path)
+    assert continued["initial_weights"] == str(model_path) and len(continued["epochs"]) == 1

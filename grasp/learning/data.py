@@ -41,8 +41,14 @@ def read_sample(dataset, files) -> Sample:
                   normals.astype(np.float16))
 
 
+def _scene_index(prefix: str) -> int:
+    """The scene number of a frame's prefix: P for P and for a multi-view scene's views P-vK."""
+    return int(prefix.split("-")[0])
+
+
 class FrameStore:
-    """The frames of some folders, split by prefix into training and validation (every tenth frame)."""
+    """The frames of some folders, split by scene into training and validation (every tenth scene, with all its
+    views, so that no validation scene is seen from another pose in training)."""
 
     def __init__(self, folders):
         self.folders = [Path(f) for f in folders]
@@ -60,7 +66,7 @@ class FrameStore:
                 if key in self._seen:
                     continue
                 self._seen.add(key)
-                target = self.validation if int(files.prefix[-1]) == 0 else self.train
+                target = self.validation if _scene_index(files.prefix) % 10 == 0 else self.train
                 target.append(read_sample(dataset, files))
                 added += 1
         return added

@@ -21,6 +21,7 @@ from torch.nn import functional as F
 from calib.files import atomic_write_bytes, atomic_write_text, utc_now_iso
 from grasp.depth.cue_inputs import BOUNDARIES, INPUT_CHANNELS, MASK, NORMALS
 from grasp.learning.data import FrameStore, augmented_crop, full_frame
+from grasp.learning.from_onnx import cuenet_from_onnx
 from grasp.learning.model import CueNet, parameter_count
 
 CHECKPOINT = "checkpoint.pt"
@@ -102,20 +103,35 @@ def export_onnx(model: CueNet, path: Path, size_px=(320, 256)) -> None:
     scratch.unlink()
 
 
+def _initial_model(initial_weights, store: FrameStore, options: TrainingOptions) -> CueNet:
+    """A fresh CueNet, or the weights of an earlier run: its best.pt / checkpoint.pt, or an exported .onnx model
+    (rebuilt with batch statistics measured on a batch of training crops)."""
+    if initial_weights is None:
+        return CueNet(options.width)
+    if Path(initial_weights).suffix.lower() == ".onnx":
+        store.refresh()
+        if not store.train:
+            raise ValueError(f"no training frames to start {initial_weights} from")
+        x, *_ = _batch(store.train, TrainingOptions(batch=32, crop_px=options.crop_px), np.random.default_rng(1))
+        return cuenet_from_onnx(initial_weights, x)
+    model = CueNet(options.width)
+    model.load_state_dict(torch.load(initial_weights, weights_only=False)["model"])
+    return model
+
+
 def train(data_folders, out_path, options: TrainingOptions = TrainingOptions(), resume: bool = False,
           progress=None, initial_weights=None) -> dict:
     """Train on the frames of data_folders, checkpointing beside out_path; export the best model to out_path
-    (ONNX). initial_weights (a best.pt or checkpoint.pt of an earlier run of the same width) starts from that
-    model instead of from scratch. Returns the training record (options, per-epoch losses, best validation
+    (ONNX). initial_weights (a best.pt or checkpoint.pt of an earlier run of the same width, or an exported .onnx
+    model) starts from that model instead of from scratch. Returns the training record (options, per-epoch losses, best validation
     metrics)."""
     out_path = Path(out_path)
     work = out_path.with_suffix(".training")
     work.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(options.threads)
     torch.manual_seed(options.seed)
-    model = CueNet(options.width)
-    if initial_weights is not None:
-        model.load_state_dict(torch.load(initial_weights, weights_only=False)["model"])
+    store = FrameStore(data_folders)
+    model = _initial_model(initial_weights, store, options)
     optimiser = torch.optim.AdamW(model.parameters(), lr=options.learning_rate, weight_decay=1e-4)
     total_steps = options.epochs * options.steps_per_epoch
     schedule = torch.optim.lr_scheduler.LambdaLR(optimiser, lambda step: _learning_rate_factor(step, total_steps))
@@ -131,13 +147,12 @@ def train(data_folders, out_path, options: TrainingOptions = TrainingOptions(), 
         schedule.load_state_dict(state["schedule"])
         record, start_epoch = state["record"], state["epoch"] + 1
         rng.bit_generator.state = state["rng"]
-    store = FrameStore(data_folders)
     best_state = torch.load(work / "best.pt", weights_only=False) if resume and (work / "best.pt").is_file() else None
     for epoch in range(start_epoch, options.epochs):
         store.refresh()
         if not store.train or not store.validation:
             raise ValueError(f"not enough frames in {', '.join(map(str, data_folders))}: need training and "
-                             f"validation frames (every tenth frame validates)")
+                             f"validation frames (every tenth scene validates)")
         started, running = time.time(), {}
         for step in range(options.steps_per_epoch):
             x, mask, boundary, normals = _batch(store.train, options, rng)
