@@ -53,7 +53,7 @@ def rack_views(seed: int):
         frame = render_frame(world, poses, T_base_cam, intrinsics, rng)
         oracle = OracleCues().cues_for(RgbdFrame(name, frame.rgb, frame.depth_m, intrinsics, frame.truth))
         view = View(name, intrinsics, T_base_cam @ invert(world.T_ee_cam), world.T_ee_cam)
-        cues.append(ViewCues(view, oracle.mask.astype(np.float32), oracle.boundary_probability, frame.depth_m))
+        cues.append(ViewCues.of(view, oracle, frame.depth_m))
     tops = {tuple(world.start_slots[tube.id][1:]): T[:3, 3] + T[:3, 2] * (tube.length_m + CAP_TOP_M * tube.capped)
             for tube, T in poses}
     return world, layout, cues, tops

@@ -121,8 +121,9 @@ def single_view_bound(folder: Path, count: int) -> None:
           f"{np.percentile(errors_mm, 95):.1f} (goal: median 3, p95 6)")
 
 
-def views_benchmark(folder: Path, views: int, count: int, sources: list[str]) -> None:
-    """The multi-view table and calibration curves (see the module docstring)."""
+def views_benchmark(folder: Path, views: int, count: int, sources: list[str], fit_sigma: bool = False) -> None:
+    """The multi-view table and calibration curves (see the module docstring); with fit_sigma, the fusion's own
+    covariance is measured and its per-source, per-K sigma scales are written to the shipped file."""
     import tempfile
 
     from calib.handeye.handeye_file import read_handeye_file
@@ -142,13 +143,31 @@ def views_benchmark(folder: Path, views: int, count: int, sources: list[str]) ->
     chosen = {name: methods[f"ours-{name}"] for name in sources}
     start = time.perf_counter()
     results = evaluate_views(folder, chosen, T_EE_CAM_TRUE, sigma, views, count,
-                             progress=lambda name: print(f"  {name}", flush=True))
+                             progress=lambda name: print(f"  {name}", flush=True),
+                             sigma_scales={} if fit_sigma else None)
     print(f"\n== multi-view fusion on {count} scenes of {folder} ({time.perf_counter() - start:.0f} s, load "
           f"{load_average(1)}); recall: present and within 5 mm, of the tubes whose top at least min(2, K) of the "
           f"K views see")
     print(format_views_table(results))
     print("\n== calibration: the tops' error against their fused 1-sigma (the larger of horizontal and vertical)")
     print(format_views_calibration(results))
+    if fit_sigma:
+        write_sigma_scales(results, folder, count)
+
+
+def write_sigma_scales(results: dict, folder: Path, count: int) -> None:
+    """Store each source's fitted sigma scale per view count, with the provenance, in the shipped file."""
+    from calib.files import atomic_write_text, dump_yaml, utc_now_iso
+    from grasp.tubes.sigma_scale import SIGMA_SCALE_FILE
+
+    sources = {f"{name}": {"k_by_views": [round(s["sigma_scale"], 3) for s in per_k.values()],
+                           "tops_by_views": [s["tubes"] for s in per_k.values()]} for name, per_k in results.items()}
+    views = len(next(iter(results.values())))
+    record = {"sources": sources, "fitted_on": {"folder": str(folder), "scenes": count},
+              "command": f"bench/tube_finder.py --views {views} --scenes {folder} --count {count} --fit-sigma",
+              "created": utc_now_iso()}
+    atomic_write_text(SIGMA_SCALE_FILE, dump_yaml(record))
+    print(f"wrote {SIGMA_SCALE_FILE}")
 
 
 def main() -> int:
@@ -161,10 +180,12 @@ def main() -> int:
     parser.add_argument("--colour", action="store_true", help="also run the finder with the colour rim check")
     parser.add_argument("--views", type=int, help="measure the multi-view fusion with 1..K views instead")
     parser.add_argument("--sources", default="learned,geometric,oracle", help="cue sources of --views")
+    parser.add_argument("--fit-sigma", action="store_true", help="with --views: fit the per-source sigma scales on "
+                        "--scenes (tuning scenes only) and write data/tube_finder/sigma_scale.yaml")
     args = parser.parse_args()
     print(f"load average {load_average(1)}")
     if args.views:
-        views_benchmark(args.scenes, args.views, args.count, args.sources.split(","))
+        views_benchmark(args.scenes, args.views, args.count, args.sources.split(","), args.fit_sigma)
         return 0
     if args.fit:
         fit(args.fit, args.fit_count)

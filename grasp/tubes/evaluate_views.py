@@ -25,6 +25,7 @@ from grasp.depth.dataset import load_frame, open_dataset
 from grasp.pick.layout import RackLayout, layout_from_mapping
 from grasp.tubes.locate import ViewCues, locate_tubes, view_cues
 from grasp.tubes.multiview import View
+from grasp.tubes.sigma_scale import TOP, coverage, fit_sigma_scale, mahalanobis_squared
 
 SCENE_SUFFIX = "-scene.yaml"
 VISIBLE_TOP_PX = 10  # a view sees a tube's top when this many pixels of its top band are its first hits
@@ -80,8 +81,8 @@ def scene_cues(dataset, scene: MultiViewScene, method, T_ee_cam, handeye_delta, 
 
 def score(scene: MultiViewScene, results, views: int) -> dict:
     """One scene's fused holes (grasp.tubes.locate.HoleResult list over its first `views` views) against the
-    truth: per true tube seen in enough views, (present, error m, sigma m); and the count of present empty
-    holes."""
+    truth: per true tube seen in enough views, (present, error m, sigma m, squared Mahalanobis distance of the
+    error under the top covariance); and the count of present empty holes."""
     needed = min(2, views)
     seen_by = {}
     for _, _, seen in scene.views[:views]:
@@ -95,19 +96,22 @@ def score(scene: MultiViewScene, results, views: int) -> dict:
         elif hole in scene.tops and seen_by.get(hole, 0) >= needed:
             if result.present:
                 e = result.estimate
-                tubes.append((True, float(np.linalg.norm(e.top_m - scene.tops[hole])),
-                              max(e.sigma_horizontal_m, e.sigma_vertical_m)))
+                error = e.top_m - scene.tops[hole]
+                tubes.append((True, float(np.linalg.norm(error)), max(e.sigma_horizontal_m, e.sigma_vertical_m),
+                              mahalanobis_squared(error, e.covariance[TOP, TOP])))
             else:
-                tubes.append((False, np.nan, np.nan))
+                tubes.append((False, np.nan, np.nan, np.nan))
     return {"tubes": tubes, "phantoms": phantoms, "empty_holes": len(scene.empty)}
 
 
 def summary(scores: list[dict]) -> dict:
-    """Recall, errors (mm), phantoms and the calibration curve over scored scenes."""
+    """Recall, errors (mm), phantoms and the calibration over scored scenes: the median error per fused-sigma bin,
+    the share of tops inside their 50 % and 90 % probability ellipsoids, and the sigma scale these tops fit."""
     tubes = [t for s in scores for t in s["tubes"]]
     present = np.array([t[0] for t in tubes], dtype=bool)
     errors = np.array([t[1] for t in tubes if t[0]])
     sigmas = np.array([t[2] for t in tubes if t[0]])
+    distances_squared = [t[3] for t in tubes if t[0]]
     curve = []
     for low, high in zip(SIGMA_BINS_M[:-1], SIGMA_BINS_M[1:]):
         inside = (sigmas >= low) & (sigmas < high)
@@ -118,13 +122,15 @@ def summary(scores: list[dict]) -> dict:
             "median_mm": float(1000 * np.median(errors)) if errors.size else float("nan"),
             "p95_mm": float(1000 * np.percentile(errors, 95)) if errors.size else float("nan"),
             "phantoms": int(sum(s["phantoms"] for s in scores)),
-            "empty_holes": int(sum(s["empty_holes"] for s in scores)), "curve": curve}
+            "empty_holes": int(sum(s["empty_holes"] for s in scores)), "curve": curve,
+            "coverage_pct": coverage(distances_squared), "sigma_scale": fit_sigma_scale(distances_squared)}
 
 
 def evaluate_views(folder, methods: dict, T_ee_cam, handeye_sigma, max_views: int, count: int | None = None,
-                   seed: int = 0, progress=None) -> dict:
+                   seed: int = 0, progress=None, sigma_scales=None) -> dict:
     """{source: {K: summary}} over the scenes of a multi-view render folder for K = 1..max_views and each named
-    method ({name: Method}); one hand-eye error per scene drawn from handeye_sigma ((m, rad), per axis)."""
+    method ({name: Method}); one hand-eye error per scene drawn from handeye_sigma ((m, rad), per axis).
+    sigma_scales as in grasp.tubes.locate.locate_tubes ({} to fit them)."""
     folder = Path(folder)
     dataset = open_dataset(folder, "-tubes.yaml")
     rng = np.random.default_rng(seed)
@@ -135,7 +141,7 @@ def evaluate_views(folder, methods: dict, T_ee_cam, handeye_sigma, max_views: in
         for name, method in methods.items():
             cues = scene_cues(dataset, scene, method, T_ee_cam, delta, handeye_sigma)
             for k in range(1, min(max_views, len(cues)) + 1):
-                scores[name][k].append(score(scene, locate_tubes(cues[:k], scene.rack), k))
+                scores[name][k].append(score(scene, locate_tubes(cues[:k], scene.rack, sigma_scales=sigma_scales), k))
         if progress:
             progress(scene.name)
     return {name: {k: summary(s) for k, s in per_k.items()} for name, per_k in scores.items()}
@@ -154,11 +160,14 @@ def format_views_table(results: dict) -> str:
 
 
 def format_views_calibration(results: dict) -> str:
-    """The calibration curves: per source and K, the median error (mm) of the tops in each fused-sigma bin."""
+    """The calibration: per source and K, the median error (mm) of the tops in each fused-sigma bin, the
+    ellipsoids' coverage and the sigma scale the tops fit."""
     lines = []
     for name, per_k in results.items():
         for k, s in per_k.items():
             cells = ", ".join(f"sigma {lo:.1f}-{hi:.1f} mm: {c['tops']} tops, median {c['median_mm']:.2f} mm"
                               for c in s["curve"] for lo, hi in [c["sigma_mm"]] if c["tops"])
-            lines.append(f"- {name}, {k} views: {cells}")
+            inside = ", ".join(f"{pct:.0f} % inside the {100 * p:.0f} % ellipsoid" for p, pct in
+                               s["coverage_pct"].items())
+            lines.append(f"- {name}, {k} views: {cells}; {inside} (fits sigma scale {s['sigma_scale']:.2f})")
     return "\n".join(lines)

@@ -14,11 +14,13 @@ import numpy as np
 
 from grasp.depth.pipeline import CompletionOptions
 from grasp.tubes.multiview import Hole, TubeEstimate, View, fuse_tube
+from grasp.tubes.sigma_scale import load_sigma_scales, scale_for, scaled
 from grasp.tubes.sightings import sightings_in_hole
 
 MIN_DEPTH_M = CompletionOptions.min_depth_m
 START_LENGTH_M = 0.1  # the tube length a fit starts from before its sightings say more
 REFITS = 1  # after the first fit along the hole's upright axis, the sightings are read again along the fitted one
+SIGMA_SCALES = load_sigma_scales()
 
 
 @dataclass(frozen=True)
@@ -30,12 +32,14 @@ class ViewCues:
     mask: np.ndarray
     boundary: np.ndarray
     depth_m: np.ndarray | None = None
+    source: str = ""
 
     @classmethod
     def of(cls, view: View, cues, depth_m) -> "ViewCues":
         """The fusion's input from a view, its cues (grasp.depth.cues.Cues) and its completed depth (m)."""
         return cls(view, np.asarray(cues.mask, dtype=np.float32),
-                   np.asarray(cues.boundary_probability, dtype=np.float32), np.asarray(depth_m, dtype=np.float32))
+                   np.asarray(cues.boundary_probability, dtype=np.float32), np.asarray(depth_m, dtype=np.float32),
+                   cues.provider)
 
 
 @dataclass(frozen=True)
@@ -82,16 +86,20 @@ def rack_holes(rack) -> list[tuple[int, int, Hole]]:
             for col in range(rack.cols)]
 
 
-def locate_tubes(cues: list[ViewCues], rack, min_views: int | None = None) -> list[HoleResult]:
+def locate_tubes(cues: list[ViewCues], rack, min_views: int | None = None, sigma_scales=None) -> list[HoleResult]:
     """Every hole of `rack` (a RackLayout) from the views' cues: one fused estimate per hole that any view shows
-    occupied. min_views: how many agreeing views make a tube present (default: 2, or 1 with a single view)."""
-    return [locate_hole(cues, rack, row, col, min_views) for row, col, _ in rack_holes(rack)]
+    occupied. min_views: how many agreeing views make a tube present (default: 2, or 1 with a single view).
+    sigma_scales: {cue source: [k by number of views]} scaling each source's covariance (default: the shipped
+    fit, grasp.tubes.sigma_scale; {} for the fusion's own)."""
+    return [locate_hole(cues, rack, row, col, min_views, sigma_scales) for row, col, _ in rack_holes(rack)]
 
 
-def locate_hole(cues: list[ViewCues], rack, row: int, col: int, min_views: int | None = None) -> HoleResult:
+def locate_hole(cues: list[ViewCues], rack, row: int, col: int, min_views: int | None = None,
+                sigma_scales=None) -> HoleResult:
     """The tube in hole (row, col) of `rack` from the views' cues (see locate_tubes). The sightings are read up
     the hole's upright axis, fused, then read again along the fitted axis and fused from there; a view that sees
-    the hole's foot free of glass on the first reading makes the hole empty."""
+    the hole's foot free of glass on the first reading makes the hole empty. The covariance is scaled by the
+    largest sigma scale among the views' cue sources."""
     if not cues:
         raise ValueError("locating a tube needs at least one view")
     views = [c.view for c in cues]
@@ -113,6 +121,9 @@ def locate_hole(cues: list[ViewCues], rack, row: int, col: int, min_views: int |
         if fused is None:
             break
         estimate = fused
+    if estimate is not None:
+        scales = SIGMA_SCALES if sigma_scales is None else sigma_scales
+        estimate = scaled(estimate, max(scale_for(scales, c.source, len(cues)) for c in cues))
     return HoleResult(row, col, hole, estimate, sightings)
 
 
