@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from calib import arg_types as num
+from calib import arg_types as num, limits
 from calib.errors import CheckFailed, InputError
 
 
@@ -20,11 +20,11 @@ def _progress(total: int, enabled: bool, out):
 
     def done(outcome):
         if outcome.refused is not None:
-            line = f"  {outcome.path.name}: grid refused, skipped: {outcome.refused}"
+            line = f"  {outcome.name}: grid refused, skipped: {outcome.refused}"
         elif outcome.view is None:
-            line = f"  {outcome.path.name}: board not found, skipped"
+            line = f"  {outcome.name}: board not found, skipped"
         else:
-            line = f"  {outcome.path.name}: {outcome.view.point_count} corners ({outcome.view.method})"
+            line = f"  {outcome.name}: {outcome.view.point_count} corners ({outcome.view.method})"
         if bar is not None:
             bar.write(line, file=out)
             bar.update(1)
@@ -37,7 +37,8 @@ def _progress(total: int, enabled: bool, out):
 def _add_board_options(parser):
     parser.add_argument("--board", help="board YAML file (default: data/sample_boards/checkerboard_9x7_20mm.yaml)")
     parser.add_argument("--pattern", help="inner corners COLSxROWS, e.g. 9x6 (with --square)")
-    parser.add_argument("--square", type=num.positive, help="square size in metres (with --pattern)")
+    parser.add_argument("--square", type=num.bounded(limits.BOARD_FEATURE_M),
+                        help="square size in metres (with --pattern)")
 
 
 def _add_camera_options(parser, required=True):
@@ -62,19 +63,49 @@ def _print_image_map(label, summary, unit_note=""):
           + f", max {summary['max']:.3f} px")
 
 
-def cmd_intrinsics(args) -> int:
+def _count_images(spec, out) -> int:
+    """How many images --images names (a bad folder or glob is refused here, before the heavy imports); prints
+    "skipped NAME: reason" for each file left out (hidden files, dangling symlinks, FIFOs...)."""
+    from calib.errors import printable
+    from calib.intrinsics.image_set import find_images
+
+    images, skipped = find_images(spec)
+    for path, reason in skipped:
+        print(f"skipped {printable(path.name)}: {reason}", file=out)
+    return len(images)
+
+
+def _image_files(spec):
+    """The image files --images names (None without --images), for the check that no output is one of them."""
     from calib.intrinsics.image_set import list_images
 
+    return list_images(spec) if spec else None
+
+
+def _recording(spec):
+    """The recording a `bag:FILE` frame source plays (None for another source or none), an input of the command."""
+    from calib.frame_sources import parse_spec
+
+    if not spec:
+        return None
+    kind, argument = parse_spec(spec)
+    return argument if kind == "bag" else None
+
+
+def cmd_intrinsics(args) -> int:
     if bool(args.images) == bool(args.detections):
         raise InputError("give exactly one of --images DIR|GLOB or --detections FILE")
-    total = len(list_images(args.images)) if args.images else 0  # a bad path is refused before the heavy imports
+    out = sys.stderr if args.json else sys.stdout
+    total = _count_images(args.images, out) if args.images else 0
 
     from calib.boards import resolve_board
+    from calib.files import check_outputs
     from calib.intrinsics.pipeline import calibrate_from_detections, calibrate_from_images
-    from calib.intrinsics.records import summary, write_intrinsics_outputs
+    from calib.intrinsics.records import report_path_for, summary, write_intrinsics_outputs
     from calib.intrinsics.worst_view import explain_worst_view
 
-    out = sys.stderr if args.json else sys.stdout
+    check_outputs({"--out": args.out, "the report beside --out": report_path_for(args.out)},
+                  {"--images": _image_files(args.images), "--detections": args.detections, "--board": args.board})
     options = _model_options(args)
     if args.images:
         board = resolve_board(args.board, args.pattern, args.square)
@@ -132,21 +163,25 @@ def _print_handeye(run) -> None:
         print(f"  excluded {entry['image']}: {entry['reason']}")
     for name in run.not_found:
         print(f"  {name}: board not found")
-    print(f"{'method':12}{run.names.x + ' t (mm)':>30}{'rotvec (deg)':>28}{'spread mm':>11}{'deg':>8}{'vs refined mm/deg':>20}")
-    rows = [(name, entry) for name, entry in run.methods.items()]
-    for name, entry in rows:
+    def pose_cells(X) -> str:
+        rotvec = np.degrees(Rotation.from_matrix(X[:3, :3]).as_rotvec())
+        return "".join(f"{v:9.3f}" for v in (*(X[:3, 3] * 1000), *rotvec))
+
+    print(f"{run.names.x} by method (translation mm, rotation vector deg):")
+    print(f"{'method':12}" + "".join(f"{h:>9}" for h in ("x", "y", "z", "rx", "ry", "rz"))
+          + "".join(f"{h:>12}" for h in ("spread mm", "spread deg", "vs ref mm", "vs ref deg")))
+    for name, entry in run.methods.items():
         if entry is None:
-            print(f"{name:12}{'failed':>30}")
+            print(f"{name:12}{'failed':>9}")
             continue
         X, c = entry["X"], entry["consistency"]
         dt, dr = transform_distance(X, run.X)
-        t = " ".join(f"{v * 1000:8.3f}" for v in X[:3, 3])
-        r = " ".join(f"{v:8.3f}" for v in np.degrees(Rotation.from_matrix(X[:3, :3]).as_rotvec()))
-        print(f"{name:12}{t:>30}{r:>28}{c['translation_rms_mm']:11.3f}{c['rotation_rms_deg']:8.4f}"
-              f"{dt * 1000:12.3f}/{np.degrees(dr):.4f}")
-    t = " ".join(f"{v * 1000:8.3f}" for v in run.X[:3, 3])
-    r = " ".join(f"{v:8.3f}" for v in np.degrees(Rotation.from_matrix(run.X[:3, :3]).as_rotvec()))
-    print(f"{'refined':12}{t:>30}{r:>28}")
+        print(f"{name:12}{pose_cells(X)}{c['translation_rms_mm']:12.3f}{c['rotation_rms_deg']:12.4f}"
+              f"{dt * 1000:12.3f}{np.degrees(dr):12.4f}")
+    print(f"{'refined':12}{pose_cells(run.X)}")
+    print(f"  spread: RMS scatter of the {run.names.y} the views imply through that method's {run.names.x} (small: "
+          f"the views agree)\n  vs ref: distance to the refined {run.names.x}; half-turned board orders: views whose "
+          f"symmetric board was\n  detected from the opposite corner, reordered to agree with the robot's motion")
     sigma_t = " ".join(f"{v * 1000:.3f}" for v in run.sigma_translation_m)
     sigma_r = " ".join(f"{np.degrees(v):.4f}" for v in run.sigma_rotation_rad)
     print(f"1-sigma: translation {sigma_t} mm, rotation {sigma_r} deg")
@@ -157,6 +192,8 @@ def _print_handeye(run) -> None:
                   f"max {values.max():.3f} px")
     _print_noise(run)
     _print_leave_one_out(run.leave_one_out)
+    for verdict in run.input_checks:
+        print(verdict.summary())
     for warning in run.warnings:
         print(f"warning: {warning}")
 
@@ -189,11 +226,19 @@ def _print_leave_one_out(table) -> None:
 def cmd_handeye(args) -> int:
     import numpy as np
     from calib.boards import resolve_board
+    from calib.files import check_outputs
     from calib.handeye.pipeline import calibrate_handeye
-    from calib.handeye.records import handeye_mapping, write_handeye_outputs
+    from calib.handeye.records import handeye_mapping, report_path_for, write_handeye_outputs
     from calib.handeye.refine import RefinementOptions
-    from calib.handeye.ros_publish import DEFAULT_PARENT_FRAMES, launch_snippet, static_publisher_command
+    from calib.handeye.ros_publish import DEFAULT_PARENT_FRAMES, check_frames, launch_snippet, static_publisher_command
 
+    frames = (DEFAULT_PARENT_FRAMES[args.setup] if args.parent_frame is None else args.parent_frame, args.child_frame)
+    check_frames(*frames)
+    if args.images:
+        _count_images(args.images, sys.stderr if args.json else sys.stdout)
+    check_outputs({"--out": args.out, "the report beside --out": None if args.no_report else report_path_for(args.out)},
+                  {"--poses": args.poses, "--intrinsics": args.intrinsics, "--camera-poses": args.camera_poses,
+                   "--images": _image_files(args.images), "--board": args.board})
     board = resolve_board(args.board, args.pattern, args.square) if args.images else None
     options = RefinementOptions(
         robot_pose_corrections=not args.no_robot_corrections,
@@ -203,15 +248,15 @@ def cmd_handeye(args) -> int:
         pixel_sigma_px=args.pixel_sigma_px,
     )
     run = calibrate_handeye(args.poses, args.intrinsics, board, args.images, args.camera_poses, args.setup, options,
-                            args.detector, with_leave_one_out=not args.no_leave_one_out)
-    frames = (args.parent_frame or DEFAULT_PARENT_FRAMES[run.setup], args.child_frame)
-    out, report = write_handeye_outputs(run, args.out, args.intrinsics, args.images is None, frames)
+                            args.detector, with_leave_one_out=not args.no_leave_one_out, force=args.force)
+    out, report = write_handeye_outputs(run, args.out, args.intrinsics, args.images is None, frames,
+                                        not args.no_report)
     if args.json:
         mapping = handeye_mapping(run, args.intrinsics, args.images is None, frames)
         print(json.dumps(mapping, indent=2))
         return 0
     _print_handeye(run)
-    print(f"wrote {out} and {report}")
+    print(f"wrote {out}" + (f" and {report}" if report else ""))
     if args.print == "ros2":
         print(f"\n# publish {run.names.x} ({frames[0]} -> {frames[1]}) on /tf_static:")
         print(static_publisher_command(run.X, *frames))
@@ -232,6 +277,8 @@ def _print_verification(run, kind) -> None:
         print(f"{name:16} board not found, skipped")
     print(f"{'all':16}{result.rms_px:9.3f}{result.max_px:9.3f}{result.rms_m * 1000:9.3f}{result.max_m * 1000:9.3f}"
           f"{result.excess_rms_m * 1000:11.3f}")
+    print("  corners predicted through the whole chain vs detected; mm: at the corner's depth; excess: "
+          "sqrt(chain RMS^2 - PnP RMS^2), the part a free board pose would not leave (the calibration's share)")
     camera, board = result.camera_change, result.board_change
     print(f"camera on the flange: moved {camera.translation_m * 1000:.2f} mm (+-{camera.translation_se_m * 1000:.2f})"
           f" / {np.degrees(camera.rotation_rad):.3f} deg (+-{np.degrees(camera.rotation_se_rad):.3f})")
@@ -241,14 +288,14 @@ def _print_verification(run, kind) -> None:
         print(f"focal length: {result.focal_change_relative * 100:+.3f} % (+-{result.focal_change_se * 100:.3f})")
     for failure in result.failures:
         print(f"  fail: {failure}")
+    for warning in run.warnings:
+        print(f"warning: {warning}")
     print(f"{kind} {'PASS' if result.passed else 'FAIL'}: {result.diagnosis}")
     print(f"wrote {run.record_path} (log: {run.log_path})")
 
 
 def _capture_live(args):
     """Drive the robot through the check poses and grab the frames; returns (images folder, poses file)."""
-    from pathlib import Path
-
     from calib.capture.session import flange_pose
     from calib.frame_sources.recording import open_camera
     from calib.validation.capture import capture_check_views, read_check_poses
@@ -260,7 +307,7 @@ def _capture_live(args):
     if args.images or args.poses:
         raise InputError("--live captures its own views: give no --images or --poses")
     check_poses = read_check_poses(args.check_poses)
-    capture_dir = Path(args.capture_dir or Path(args.handeye).with_name("drift_capture"))
+    capture_dir = _drift_capture_dir(args)
     print(f"capturing {len(check_poses)} check views on {args.robot_host} into {capture_dir}")
     with RobotLink(args.robot_host, timeout_s=args.timeout) as link:
         # without --camera: the simulated cell's camera rendered in this process from the flange pose
@@ -272,11 +319,31 @@ def _capture_live(args):
             camera.close()
 
 
+def _drift_capture_dir(args):
+    """Where `calib drift --live` writes its check views: --capture-dir, or drift_capture/ beside --handeye."""
+    from pathlib import Path
+
+    return Path(args.capture_dir or Path(args.handeye).with_name("drift_capture"))
+
+
 def cmd_verify(args) -> int:
     from calib.boards import resolve_board
+    from calib.files import check_outputs
     from calib.validation.pipeline import run_verification
+    from calib.validation.record import default_record_path, log_path_for
 
-    if getattr(args, "live", False):
+    live = getattr(args, "live", False)
+    record = args.out or default_record_path(args.handeye)
+    outputs = {"--out" if args.out else "the record beside --handeye": record,
+               "the log beside the record": log_path_for(record)}
+    if live:
+        outputs.update({"poses.yaml in the capture folder": _drift_capture_dir(args) / "poses.yaml",
+                        "--record": args.record})
+    check_outputs(outputs, {"--intrinsics": args.intrinsics, "--handeye": args.handeye, "--poses": args.poses,
+                            "--images": _image_files(args.images), "--board": args.board,
+                            "--check-poses": getattr(args, "check_poses", None),
+                            "--camera": _recording(getattr(args, "camera", None))})
+    if live:
         RobotError = _robot_errors()
         try:
             args.images, args.poses = _capture_live(args)
@@ -285,9 +352,10 @@ def cmd_verify(args) -> int:
             return 1
     elif not (args.images and args.poses):
         raise InputError("give --poses and --images (or, for calib drift, --live)")
+    _count_images(args.images, sys.stderr if args.json else sys.stdout)
     board = resolve_board(args.board, args.pattern, args.square) if (args.board or args.pattern) else None
     run = run_verification(args.command, args.intrinsics, args.handeye, args.poses, args.images, board, args.out,
-                           detector=args.detector)
+                           detector=args.detector, allow_training_views=args.allow_training_views)
     if args.json:
         print(json.dumps(run.record, indent=2))
     else:
@@ -342,9 +410,11 @@ def cmd_sample_boards(args) -> int:
 
 
 def cmd_frames_export(args) -> int:
-    from calib.frame_sources.export import export_frames
+    from calib.files import check_outputs
+    from calib.frame_sources.export import export_frames, named_outputs
     from calib.frame_sources.recording import open_camera
 
+    check_outputs({"--record": args.record, **named_outputs(args.out)}, {"--camera": _recording(args.camera)})
     source = open_camera(args.camera, record=args.record)
     try:
         frames = export_frames(source, args.out, args.every, args.limit,
@@ -366,9 +436,12 @@ def _capture_station_line(outcome) -> str:
 
 
 def cmd_capture(args) -> int:
+    from pathlib import Path
+
     import numpy as np
     from calib.boards import resolve_board
     from calib.capture.prepare import NOMINAL_T_EE_CAM_POSE
+    from calib.files import check_outputs
     from calib.frame_sources.recording import open_camera
     from grasp.motion.scene import default_scene, load_scene
     from grasp.robot.link import RobotLink
@@ -379,6 +452,8 @@ def cmd_capture(args) -> int:
     board_pose = np.array(args.board_pose) if args.board_pose else None
     board = resolve_board(args.board, args.pattern, args.square)
     scene = load_scene(args.scene) if args.scene else default_scene()
+    check_outputs({"--record": args.record, "poses.yaml in --out": Path(args.out) / "poses.yaml"},
+                  {"--camera": _recording(args.camera), "--board": args.board, "--scene": args.scene})
     RobotError = _robot_errors()
     camera = open_camera(args.camera, record=args.record)
     try:
@@ -476,12 +551,13 @@ def _capture_bar(total):
 def cmd_export(args) -> int:
     from calib.camera_export import export_text
     from calib.camera_file import read_camera_file
-    from calib.files import atomic_write_text
+    from calib.files import atomic_write_text, refuse_overwriting_inputs
 
-    text = export_text(read_camera_file(args.intrinsics), args.format)
+    refuse_overwriting_inputs({"--out": args.out}, {"--intrinsics": args.intrinsics})
+    text, note = export_text(read_camera_file(args.intrinsics), args.format, args.force)
     if args.out:
         atomic_write_text(args.out, text)
-        print(f"wrote {args.out} ({args.format})")
+        print(f"wrote {args.out} ({args.format}" + (f"; {note})" if note else ")"))
     else:
         print(text, end="" if text.endswith("\n") else "\n")
     return 0
@@ -574,8 +650,8 @@ def build_calib_parser() -> argparse.ArgumentParser:
     intr.add_argument("--fix-k3", action="store_true", help="fix k3 = 0")
     intr.add_argument("--detector", choices=DETECTORS, default="classic",
                       help="first corner detector tried (the other is the fallback; default classic)")
-    intr.add_argument("--jobs", type=num.positive_int, help="detection threads (default: all cores)")
-    intr.add_argument("--working-distance", type=num.positive,
+    intr.add_argument("--jobs", type=num.bounded(limits.JOBS), help="detection threads (default: all cores)")
+    intr.add_argument("--working-distance", type=num.bounded(limits.WORKING_DISTANCE_M),
                       help="distance (m) for the projection uncertainty map (default: the median board distance)")
     intr.add_argument("--no-report", action="store_true", help="skip the PNG report (it takes about as long as the "
                       "calibration; a failed fit still gets it)")
@@ -592,20 +668,26 @@ def build_calib_parser() -> argparse.ArgumentParser:
     he.add_argument("--out", default="handeye.yaml", type=num.output_file)
     he.add_argument("--no-robot-corrections", action="store_true",
                     help="treat the robot poses as exact (no per-view pose corrections)")
-    he.add_argument("--robot-sigma-mm", type=num.positive, help="robot pose error per axis, translation (mm; default: "
+    he.add_argument("--robot-sigma-mm", type=num.bounded(limits.ROBOT_SIGMA_MM),
+                    help="robot pose error per axis, translation (mm; default: "
                     "estimated from the data)")
-    he.add_argument("--robot-sigma-deg", type=num.positive, help="robot pose error per axis, rotation (deg; default: "
+    he.add_argument("--robot-sigma-deg", type=num.bounded(limits.ROBOT_SIGMA_DEG),
+                    help="robot pose error per axis, rotation (deg; default: "
                     "estimated from the data)")
     he.add_argument("--refine-intrinsics", action="store_true", help="also refine K and distortion")
-    he.add_argument("--pixel-sigma-px", type=num.positive, help="corner noise per coordinate (default: estimated)")
+    he.add_argument("--pixel-sigma-px", type=num.bounded(limits.PIXEL_SIGMA_PX),
+                    help="corner noise per coordinate (default: estimated)")
     he.add_argument("--no-leave-one-out", action="store_true", help="skip the leave-one-out table (one refit per "
                     "view)")
+    he.add_argument("--no-report", action="store_true", help="skip the PNG report beside --out")
     he.add_argument("--detector", choices=DETECTORS, default="classic")
     he.add_argument("--parent-frame", help="ROS name of X's parent frame (default tool0; eye-to-hand: base)")
     he.add_argument("--child-frame", default="camera_color_optical_frame",
                     help="ROS name of the camera frame (default camera_color_optical_frame)")
     he.add_argument("--print", choices=["ros2"], help="also print the ROS 2 static_transform_publisher command and a "
                     "launch snippet")
+    he.add_argument("--force", action="store_true", help="write the result even when the input checks fail "
+                    "(intrinsics that do not fit the images, poses that fit another convention), with a warning")
     he.add_argument("--json", action="store_true")
     he.set_defaults(func=cmd_handeye)
 
@@ -620,6 +702,8 @@ def build_calib_parser() -> argparse.ArgumentParser:
         check.add_argument("--out", type=num.output_file,
                            help="verification record (default: verification.yaml beside handeye.yaml)")
         check.add_argument("--detector", choices=DETECTORS, default="classic")
+        check.add_argument("--allow-training-views", action="store_true", help="check views that the calibration "
+                           "was solved from, with a warning (refused by default: they cannot show its error)")
         check.add_argument("--json", action="store_true", help="print the record as JSON")
         check.set_defaults(func=cmd_verify)
     drift = commands.choices["drift"]
@@ -627,7 +711,8 @@ def build_calib_parser() -> argparse.ArgumentParser:
                        "--check-poses and grab a frame at each from --camera (default: the simulated cell's camera, "
                        "in process)")
     drift.add_argument("--robot-host", help="the robot to drive for --live (always given explicitly)")
-    drift.add_argument("--timeout", type=num.positive, default=10.0, help="robot connect and move timeout in s "
+    drift.add_argument("--timeout", type=num.bounded(limits.TIMEOUT_S), default=10.0,
+                       help="robot connect and move timeout in s "
                        "(default 10)")
     drift.add_argument("--check-poses", help="stored check poses (YAML: check_poses: [{name, q}])")
     drift.add_argument("--capture-dir", type=num.output_folder,
@@ -641,29 +726,31 @@ def build_calib_parser() -> argparse.ArgumentParser:
     _add_board_options(capture)
     capture.add_argument("--out", required=True, type=num.output_folder,
                          help="folder for images/, poses.yaml, camera.yaml, handeye.yaml")
-    capture.add_argument("--stations", type=num.in_range(3, 200, integer=True), default=18,
+    capture.add_argument("--stations", type=num.bounded(limits.STATIONS), default=18,
                          help="number of stations (default 18)")
-    capture.add_argument("--distance", type=num.in_range(0.1, 2.0, unit="m"), default=0.45,
+    capture.add_argument("--distance", type=num.bounded(limits.STANDOFF_M), default=0.45,
                          help="camera-board distance in m (default 0.45; "
                          "stations spread +-15 %%)")
-    capture.add_argument("--tilt", type=num.in_range(20, 60, unit="deg"), default=40.0,
+    capture.add_argument("--tilt", type=num.bounded(limits.TILT_DEG), default=40.0,
                          help="largest tilt in deg (stations 20..TILT, "
                          "default 40)")
     capture.add_argument("--setup", choices=["eye-in-hand", "eye-to-hand"], default="eye-in-hand")
-    capture.add_argument("--mount-guess", type=num.vector(6),
+    capture.add_argument("--mount-guess", type=num.pose,
                          help="rough X of the chain, x,y,z,rx,ry,rz (m, rad): T_ee_cam "
                          "(default: the cell's bracket drawing) or, eye-to-hand, T_base_cam")
-    capture.add_argument("--board-pose", type=num.vector(6),
+    capture.add_argument("--board-pose", type=num.pose,
                          help="board pose x,y,z,rx,ry,rz instead of measuring it in a first view: "
                          "T_base_board (eye-in-hand) or T_ee_board (eye-to-hand)")
     capture.add_argument("--scene", help="collision scene YAML (default: the cell's table, rack and tubes)")
-    capture.add_argument("--clearance", type=num.non_negative, help="minimum clearance in m (default: the scene's)")
+    capture.add_argument("--clearance", type=num.bounded(limits.CLEARANCE_M),
+                         help="minimum clearance in m (default: the scene's)")
     capture.add_argument("--dry-run", action="store_true", help="list the stations, their reachability and the "
                          "planned path, without moving")
     capture.add_argument("--no-solve", action="store_true", help="only capture; do not run intrinsics and hand-eye")
-    capture.add_argument("--timeout", type=num.positive, default=10.0, help="robot connect timeout in s (default 10)")
+    capture.add_argument("--timeout", type=num.bounded(limits.TIMEOUT_S), default=10.0,
+                         help="robot connect timeout in s (default 10)")
     capture.add_argument("--detector", choices=DETECTORS, default="classic")
-    capture.add_argument("--seed", type=num.seed, default=0, help="station shuffle seed (default 0)")
+    capture.add_argument("--seed", type=num.bounded(limits.SEED), default=0, help="station shuffle seed (default 0)")
     capture.set_defaults(func=cmd_capture)
 
     frames = commands.add_parser("frames", help="camera frames as files").add_subparsers(dest="frames_command",
@@ -673,15 +760,17 @@ def build_calib_parser() -> argparse.ArgumentParser:
     _add_camera_options(export)
     export.add_argument("--out", required=True, type=num.output_folder,
                         help="folder to write (images/, depth/, frames.yaml)")
-    export.add_argument("--every", type=num.positive_int, default=1, help="keep every N-th frame (default 1)")
-    export.add_argument("--limit", type=num.positive_int, help="stop after N frames (needed for a live camera)")
+    export.add_argument("--every", type=num.bounded(limits.COUNT), default=1, help="keep every N-th frame (default 1)")
+    export.add_argument("--limit", type=num.bounded(limits.COUNT),
+                        help="stop after N frames (needed for a live camera)")
     export.set_defaults(func=cmd_frames_export)
 
     status = commands.add_parser("status", help="calibration files, their verification state and its expiry")
     status.add_argument("--intrinsics", required=True)
     status.add_argument("--handeye", required=True)
     status.add_argument("--record", help="verification record (default: beside handeye.yaml)")
-    status.add_argument("--max-age-h", type=num.positive, default=12.0, help="shift length in hours (default 12)")
+    status.add_argument("--max-age-h", type=num.bounded(limits.SHIFT_H), default=12.0,
+                        help="shift length in hours (default 12)")
     status.set_defaults(func=cmd_status)
 
     export = commands.add_parser("export", help="write a camera file in another tool's format (OpenCV FileStorage, "
@@ -689,6 +778,8 @@ def build_calib_parser() -> argparse.ArgumentParser:
     export.add_argument("--intrinsics", required=True, help="camera file (ours, ROS, OpenCV or Kalibr)")
     export.add_argument("--format", required=True, choices=["opencv", "kalibr", "ros"])
     export.add_argument("--out", type=num.output_file, help="file to write (default: print on stdout)")
+    export.add_argument("--force", action="store_true", help="kalibr: export even when refitting radtan to a model "
+                        "with k3 moves pixels by more than 0.1 px (the shift is stated in the file)")
     export.set_defaults(func=cmd_export)
 
     samples = commands.add_parser("sample-boards", help="regenerate the simulated sample board images")
@@ -696,7 +787,7 @@ def build_calib_parser() -> argparse.ArgumentParser:
                          help="root of the sample sets (default out/sample_boards; the shipped sets are in "
                          "data/sample_boards)")
     samples.add_argument("--force", action="store_true", help="overwrite sample sets already in --out")
-    samples.add_argument("--seed", type=num.seed, default=20261213)
+    samples.add_argument("--seed", type=num.bounded(limits.SEED), default=20261213)
     samples.set_defaults(func=cmd_sample_boards)
 
     demo = commands.add_parser("demo", help="run the main job on the embedded sample data")
@@ -719,26 +810,42 @@ def _quiet_opencv() -> None:
         sys.modules["cv2"].utils.logging.setLogLevel(0)  # LOG_LEVEL_SILENT
 
 
-def _run(parser: argparse.ArgumentParser, argv) -> int:
-    """Parse argv, run the command; bad input exits 2 with one line, a failed check 1."""
-    _quiet_opencv()
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except CheckFailed as exc:
-        print(f"FAIL: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+def _run(parser_factory, argv) -> int:
+    """Build the parser, parse argv (None: the process's command line), run the command; bad input exits 2 with one
+    line, a failed check 1, Ctrl-C 130 with the line "interrupted" (calib.interrupts: handled from here on, and for
+    the rest of the process when argv is None)."""
+    from calib import interrupts
+
+    with interrupts.handled(until_exit=argv is None):
+        _quiet_opencv()
+        args = parser_factory().parse_args(argv)
+        try:
+            with interrupts.raising():
+                return args.func(args)
+        except InputError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except CheckFailed as exc:
+            print(f"FAIL: {exc}", file=sys.stderr)
+            return 1
+        except OSError as exc:
+            import errno
+
+            from calib.file_names import name_too_long
+
+            if exc.errno != errno.ENAMETOOLONG:  # a name too long for the file system, wherever it was first used
+                raise
+            print(f"error: {InputError(name_too_long(exc.filename) or 'path too long', exc.filename)}",
+                  file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print("interrupted", file=sys.stderr)
+            return 130
 
 
 def main(argv=None) -> int:
     """Entry point of the `calib` console script."""
-    return _run(build_calib_parser(), argv)
+    return _run(build_calib_parser, argv)
 
 
 # ---- grasp: one registration function per area, each adding its own subcommands ----
@@ -747,9 +854,12 @@ def main(argv=None) -> int:
 def cmd_complete(args) -> int:
     from dataclasses import replace
 
+    from calib.files import refuse_overwriting_inputs
     from grasp.depth.files import complete_files
     from grasp.depth.pipeline import CompletionOptions
 
+    refuse_overwriting_inputs({"--out": args.out}, {"--rgb": args.rgb, "--depth": args.depth,
+                                                    "--intrinsics": args.intrinsics})
     options = replace(CompletionOptions(), solve_width_px=args.solve_width)
     summary = complete_files(args.rgb, args.depth, args.intrinsics, args.out, options, args.cues)
     if args.json:
@@ -785,18 +895,20 @@ def cmd_tube_scenes(args) -> int:
     from grasp.depth.dataset import INTRINSICS_FILE
     from sim.tube_scenes import generate_tube_scenes
 
-    width, height = _size_px(args.size)
+    width, height = args.size
     if not args.force:
         refuse_existing_data(args.out, (INTRINSICS_FILE,))
-    prefixes = generate_tube_scenes(args.out, args.count, args.seed, (width, height))
-    print(f"wrote {len(prefixes)} scenes ({width}x{height} px, seed {args.seed}) to {args.out}")
+    prefixes = generate_tube_scenes(args.out, args.count, args.seed, (width, height), resume=not args.force)
+    kept = args.count - len(prefixes)
+    print(f"wrote {len(prefixes)} scenes ({width}x{height} px, seed {args.seed}) to {args.out}"
+          + (f"; {kept} were already there (an interrupted run)" if kept else ""))
     return 0
 
 
 def cmd_render_scenes(args) -> int:
     from sim.photoreal.dataset import render_scenes
 
-    width, height = _size_px(args.size)
+    width, height = args.size
     done = [0]
 
     def progress(prefix):
@@ -819,16 +931,19 @@ def cmd_render_scenes(args) -> int:
 
 def cmd_train_cues(args) -> int:
     try:
-        from grasp.learning.card import write_model_card
-        from grasp.learning.train import TrainingOptions, train
+        from grasp.learning.card import card_path, write_model_card
+        from grasp.learning.train import TrainingOptions, train, written_files
     except ImportError as error:
         raise InputError(f"training needs PyTorch: pip install '.[train]' ({error})") from None
     from pathlib import Path
 
+    from calib.files import check_outputs
     from grasp.learning.data import describe_folder
 
     if args.init and not Path(args.init).is_file():
         raise InputError("no such weights file (--init)", args.init)
+    check_outputs({"--out": args.out, "the model card beside --out": card_path(args.out), **written_files(args.out)},
+                  {"--init": args.init})
     options = TrainingOptions(epochs=args.epochs, steps_per_epoch=args.steps, batch=args.batch, width=args.width)
     bar = None
     if sys.stderr.isatty():
@@ -853,16 +968,6 @@ def cmd_train_cues(args) -> int:
     print(f"wrote {args.out} ({record['parameters']} parameters) and {card}; best validation epoch "
           f"{record['best']['epoch']}: mask IoU {best['mask_iou']:.3f}, loss {best['total']:.3f}")
     return 0
-
-
-def _size_px(text: str) -> tuple[int, int]:
-    try:
-        width, height = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise InputError(f"--size must be WIDTHxHEIGHT, e.g. 640x480 (got {text!r})") from None
-    if width < 32 or height < 32:
-        raise InputError(f"--size {text} is too small (at least 32x32)")
-    return width, height
 
 
 def cmd_tube_top(args) -> int:
@@ -923,7 +1028,7 @@ def add_perception_commands(commands) -> None:
     complete.add_argument("--intrinsics", required=True, help="camera.yaml (or ClearGrasp camera_intrinsics.yaml)")
     complete.add_argument("--out", required=True, type=num.output_file,
                           help="completed depth to write (.exr/.npy metres, .png mm)")
-    complete.add_argument("--solve-width", type=num.in_range(32, 4096, integer=True, unit="px"), default=320,
+    complete.add_argument("--solve-width", type=num.bounded(limits.SOLVE_WIDTH_PX), default=320,
                           help="width of the global solve (px)")
     complete.add_argument("--cues", choices=("auto", "learned", "geometric"), default="auto",
                           help="cue provider (auto: learned when data/models/cues.onnx is present)")
@@ -933,7 +1038,7 @@ def add_perception_commands(commands) -> None:
     evaluate = commands.add_parser("eval-depth", help="Table 1/2-style evaluation on a ClearGrasp-layout folder")
     evaluate.add_argument("--dataset", required=True, help="folder in ClearGrasp's real-image layout")
     evaluate.add_argument("--method", choices=[*METHOD_NAMES, "all"], default="all")
-    evaluate.add_argument("--solve-width", type=num.in_range(32, 4096, integer=True, unit="px"), default=320,
+    evaluate.add_argument("--solve-width", type=num.bounded(limits.SOLVE_WIDTH_PX), default=320,
                           help="width of the global solve (px)")
     evaluate.add_argument("--json", action="store_true",
                           help="print {method: {rmse, rel, mae, delta105, delta110, delta125, images}}")
@@ -941,24 +1046,28 @@ def add_perception_commands(commands) -> None:
 
     scenes = commands.add_parser("tube-scenes", help="generate synthetic glass-tube rack scenes (ClearGrasp layout)")
     scenes.add_argument("--out", required=True, type=num.output_folder, help="folder to write")
-    scenes.add_argument("--count", type=num.positive_int, default=50)
-    scenes.add_argument("--seed", type=num.seed, default=20261215)
-    scenes.add_argument("--force", action="store_true", help="overwrite a data set already in --out")
-    scenes.add_argument("--size", default="640x480", help="image size WIDTHxHEIGHT (D435i intrinsics scaled)")
+    scenes.add_argument("--count", type=num.bounded(limits.COUNT), default=50)
+    scenes.add_argument("--seed", type=num.bounded(limits.SEED), default=20261215)
+    scenes.add_argument("--force", action="store_true", help="overwrite a data set already in --out (without it, "
+                        "an interrupted run of the same seed and size goes on where it stopped)")
+    scenes.add_argument("--size", default="640x480", type=num.image_size,
+                        help="image size WIDTHxHEIGHT (D435i intrinsics scaled)")
     scenes.set_defaults(func=cmd_tube_scenes)
 
     photoreal = commands.add_parser("render-scenes", help="path-trace photoreal glassware frames (ClearGrasp layout; "
                                     "needs the render extra)")
     photoreal.add_argument("--out", required=True, type=num.output_folder,
                            help="folder to write (frames already there are kept)")
-    photoreal.add_argument("--count", type=num.positive_int, default=100)
-    photoreal.add_argument("--seed", type=num.seed, default=20261216)
-    photoreal.add_argument("--start", type=num.non_negative_int, default=0, help="index of the first frame")
-    photoreal.add_argument("--jobs", type=num.positive_int, default=1, help="worker processes")
-    photoreal.add_argument("--spp", type=num.positive_int, default=48, help="path-tracing samples per pixel")
-    photoreal.add_argument("--size", default="320x240", help="image size WIDTHxHEIGHT (D435i intrinsics scaled)")
+    photoreal.add_argument("--count", type=num.bounded(limits.COUNT), default=100)
+    photoreal.add_argument("--seed", type=num.bounded(limits.SEED), default=20261216)
+    photoreal.add_argument("--start", type=num.bounded(limits.INDEX), default=0, help="index of the first frame")
+    photoreal.add_argument("--jobs", type=num.bounded(limits.JOBS), default=1, help="worker processes")
+    photoreal.add_argument("--spp", type=num.bounded(limits.SAMPLES_PER_PIXEL), default=48,
+                           help="path-tracing samples per pixel")
+    photoreal.add_argument("--size", default="320x240", type=num.image_size,
+                           help="image size WIDTHxHEIGHT (D435i intrinsics scaled)")
     photoreal.add_argument("--mix", default="0.75,0.25,0", help="odds of rack, upright-glassware and tabletop scenes")
-    photoreal.add_argument("--views", type=num.positive_int, default=1,
+    photoreal.add_argument("--views", type=num.bounded(limits.VIEWS), default=1,
                            help="camera poses per scene; above 1 rack scenes only, each view a frame P-vK and "
                                 "the world-frame truth in P-scene.yaml")
     photoreal.add_argument("--denoise", action="store_true",
@@ -970,10 +1079,10 @@ def add_perception_commands(commands) -> None:
     training.add_argument("--data", required=True, action="append", help="folder of frames (repeatable)")
     training.add_argument("--out", required=True, type=num.output_file,
                           help="model to write (.onnx); checkpoints go beside it")
-    training.add_argument("--epochs", type=num.positive_int, default=20)
-    training.add_argument("--steps", type=num.positive_int, default=100, help="optimiser steps per epoch")
-    training.add_argument("--batch", type=num.positive_int, default=8)
-    training.add_argument("--width", type=num.positive_int, default=12,
+    training.add_argument("--epochs", type=num.bounded(limits.COUNT), default=20)
+    training.add_argument("--steps", type=num.bounded(limits.COUNT), default=100, help="optimiser steps per epoch")
+    training.add_argument("--batch", type=num.bounded(limits.BATCH), default=8)
+    training.add_argument("--width", type=num.bounded(limits.NETWORK_WIDTH), default=12,
                           help="network width (channels of the first level)")
     training.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     training.add_argument("--init", help="start from the weights of an earlier run (its best.pt) or of an exported "
@@ -1137,7 +1246,8 @@ def cmd_gripper(args) -> int:
 
 def _add_robot_connection(parser):
     parser.add_argument("--host", required=True, help="robot controller address (no default)")
-    parser.add_argument("--timeout", type=num.positive, default=10.0, help="connect timeout in s (default 10)")
+    parser.add_argument("--timeout", type=num.bounded(limits.TIMEOUT_S), default=10.0,
+                        help="connect timeout in s (default 10)")
 
 
 def add_robot_commands(commands) -> None:
@@ -1155,7 +1265,7 @@ def add_robot_commands(commands) -> None:
 
     cell = commands.add_parser("sim-cell", help="run the closed-loop simulated cell (robot, gripper, camera, world)")
     cell.add_argument("--host", required=True, help="loopback address to bind, e.g. 127.0.0.2")
-    cell.add_argument("--seed", type=num.seed, default=0, help="world seed (default 0)")
+    cell.add_argument("--seed", type=num.bounded(limits.SEED), default=0, help="world seed (default 0)")
     cell.add_argument("--version", choices=["3.15", "5.11"], default="3.15",
                       help="controller: CB3 3.15 with a UR5 (default) or e-Series 5.11 with a UR5e")
     cell.set_defaults(func=cmd_sim_cell)
@@ -1169,12 +1279,13 @@ def add_robot_commands(commands) -> None:
 
     move = robot.add_parser("move", help="moveJ (--joints) or moveL (--pose) inside the safety envelope")
     _add_robot_connection(move)
-    move.add_argument("--joints", type=num.vector(6), metavar="Q1,...,Q6", help="target joint angles (rad)")
-    move.add_argument("--pose", type=num.vector(6), metavar="X,Y,Z,RX,RY,RZ",
+    move.add_argument("--joints", type=num.joints, metavar="Q1,...,Q6", help="target joint angles (rad)")
+    move.add_argument("--pose", type=num.pose, metavar="X,Y,Z,RX,RY,RZ",
                       help="target TCP pose x,y,z (m), rx,ry,rz (rad)")
-    move.add_argument("--speed", type=num.positive,
+    move.add_argument("--speed", type=num.bounded(limits.MOVE_SPEED),
                       help="rad/s for --joints (default 0.5), m/s for --pose (default 0.1)")
-    move.add_argument("--acceleration", type=num.positive, help="rad/s^2 or m/s^2 (default 0.5)")
+    move.add_argument("--acceleration", type=num.bounded(limits.MOVE_ACCELERATION),
+                      help="rad/s^2 or m/s^2 (default 0.5)")
     move.add_argument("--envelope", help="safety envelope YAML/JSON (default: the built-in cell envelope)")
     move.add_argument("--yes", action="store_true", help="move without asking for confirmation")
     move.add_argument("--dry-run", action="store_true", help="check the envelope and print what would be sent")
@@ -1185,17 +1296,19 @@ def add_robot_commands(commands) -> None:
     gripper.add_argument("--host", help="tool forwarder address (RTU over TCP)")
     gripper.add_argument("--port", type=num.port, default=54321)
     gripper.add_argument("--serial", help="serial device instead of TCP, e.g. /dev/ttyUSB0")
-    gripper.add_argument("--timeout", type=num.positive, default=1.0, help="Modbus answer timeout in s")
-    gripper.add_argument("--position", type=num.in_range(0, 1000, integer=True, unit="per mille"),
+    gripper.add_argument("--timeout", type=num.bounded(limits.TIMEOUT_S), default=1.0,
+                         help="Modbus answer timeout in s")
+    gripper.add_argument("--position", type=num.bounded(limits.GRIPPER_POSITION),
                          help="opening 0..1000 per mille (1000 = open)")
-    gripper.add_argument("--force", type=num.in_range(20, 100, integer=True, unit="%"), help="force 20..100 %%")
-    gripper.add_argument("--speed", type=num.in_range(1, 100, integer=True, unit="%"), help="speed 1..100 %%")
+    gripper.add_argument("--force", type=num.bounded(limits.GRIPPER_FORCE), help="force 20..100 %%")
+    gripper.add_argument("--speed", type=num.bounded(limits.GRIPPER_SPEED), help="speed 1..100 %%")
     gripper.add_argument("--full", action="store_true", help="init: full calibration")
     gripper.set_defaults(func=cmd_gripper)
 
 
 def cmd_plan(args) -> int:
     import numpy as np
+    from calib.files import refuse_overwriting_inputs
     from calib.transforms import from_ur_pose
     from grasp.kinematics import NOMINAL_MODELS, URKinematics
     from grasp.motion.planner import PlanOptions
@@ -1204,6 +1317,7 @@ def cmd_plan(args) -> int:
     from grasp.motion.scene import default_scene, load_scene
     from grasp.motion.spline import CENTRIPETAL, CHORD_LENGTH
 
+    refuse_overwriting_inputs({"--plot": args.plot}, {"--scene": args.scene})
     q_start = np.array(args.from_q)
     T_target = from_ur_pose(np.array(args.to_pose))
     T_flange_tcp = from_ur_pose(np.array(args.tcp)) if args.tcp else np.eye(4)
@@ -1229,15 +1343,16 @@ def add_motion_commands(commands) -> None:
                                description="Plan from joint angles to a UR pose (base frame): RRT-Connect, shortcut, "
                                            "checked B-spline, TOPP; prints duration, waypoints and clearance. "
                                            "Vectors are comma-separated, e.g. --from-q -1.57,0,...")
-    plan.add_argument("--from-q", required=True, type=num.vector(6), help="start joint angles q1,...,q6 (rad)")
-    plan.add_argument("--to-pose", required=True, type=num.vector(6),
+    plan.add_argument("--from-q", required=True, type=num.joints, help="start joint angles q1,...,q6 (rad)")
+    plan.add_argument("--to-pose", required=True, type=num.pose,
                       help="goal pose x,y,z,rx,ry,rz (m, rotation vector in rad)")
     plan.add_argument("--scene", help="scene YAML (default: table, rack and 10 tubes in front of the robot)")
-    plan.add_argument("--tcp", type=num.vector(6),
+    plan.add_argument("--tcp", type=num.pose,
                       help="TCP offset on the flange x,y,z,rx,ry,rz (default: none, the pose is tool0)")
-    plan.add_argument("--clearance", type=num.non_negative, help="minimum clearance in metres (default: the scene's)")
+    plan.add_argument("--clearance", type=num.bounded(limits.CLEARANCE_M),
+                      help="minimum clearance in metres (default: the scene's)")
     plan.add_argument("--centripetal", action="store_true", help="centripetal spline parameters (default chord)")
-    plan.add_argument("--seed", type=num.seed, default=0, help="planner random seed (default 0)")
+    plan.add_argument("--seed", type=num.bounded(limits.SEED), default=0, help="planner random seed (default 0)")
     plan.add_argument("--json", action="store_true", help="print ok, duration_s, min_clearance_m, q_final, samples")
     plan.add_argument("--plot", type=num.output_file, help="write a PNG of joint position, velocity and acceleration")
     plan.set_defaults(func=cmd_plan)
@@ -1272,8 +1387,14 @@ def _print_pick(record) -> None:
 
 
 def cmd_pick(args) -> int:
+    from calib.files import refuse_overwriting_inputs
+    from calib.validation.record import default_record_path
     from grasp.pick import open_session, pick_once
 
+    refuse_overwriting_inputs({"--log": args.log}, {
+        "--intrinsics": args.intrinsics, "--handeye": args.handeye, "--layout": args.layout,
+        "the verification record beside --handeye": default_record_path(args.handeye),
+        "--camera": _recording(args.camera)})
     request = _pick_request(args)
     session = open_session(request)
     records = []
@@ -1299,9 +1420,11 @@ def cmd_pick(args) -> int:
 def cmd_trials(args) -> int:
     from pathlib import Path
 
-    from grasp.pick.trials import available_methods, format_table, paired_test, run_trials
+    from calib.files import refuse_overwriting_inputs
+    from grasp.pick.trials import available_methods, format_table, paired_test, run_trials, written_files
 
     methods = available_methods(args.method)
+    refuse_overwriting_inputs(written_files(args.out, args.seed, args.count), {"--intrinsics": args.intrinsics})
 
     def progress(trial, method, outcome, record):
         if not args.json:
@@ -1339,21 +1462,23 @@ def add_pick_commands(commands) -> None:
     pick.add_argument("--handeye", required=True, help="handeye.yaml (eye-in-hand, verified)")
     pick.add_argument("--tube", default="nearest", help="nearest (default), all, or a detected tube's index")
     pick.add_argument("--place", help="destination slot ROW,COL (default: the first free one)")
-    pick.add_argument("--method", choices=PICK_METHODS, default="geometric", help="depth completion (default "
-                      "geometric)")
+    pick.add_argument("--method", choices=("auto", *PICK_METHODS), default="auto", help="depth completion "
+                      "(default auto: learned when data/models/cues.onnx is present, else geometric, as grasp "
+                      "complete --cues)")
     pick.add_argument("--layout", help="cell layout YAML with the racks (default: from the simulated cell)")
     pick.add_argument("--dry-run", action="store_true", help="do everything but move")
     pick.add_argument("--log", default="out/pick/picks.jsonl", type=num.output_file, help="append-only JSON-lines log")
     pick.add_argument("--png-dir", default="out/pick", type=num.output_folder, help="folder for the per-pick PNG")
-    pick.add_argument("--timeout", type=num.positive, default=20.0, help="robot connect timeout in s (default 20)")
+    pick.add_argument("--timeout", type=num.bounded(limits.TIMEOUT_S), default=20.0,
+                      help="robot connect timeout in s (default 20)")
     pick.add_argument("--views", type=num.view_count, default="1",
                       help="views the target's top is fused from: N (at most N) or auto (at most 4, stopping when "
                            "its 1-sigma is 0.3 mm across and 0.5 mm up); default 1")
     pick.add_argument("--json", action="store_true", help="print the pick record(s) as JSON")
     pick.set_defaults(func=cmd_pick)
     trials = commands.add_parser("trials", help="full picks in fresh randomised simulated cells: Table 4")
-    trials.add_argument("--count", type=num.positive_int, default=10, help="number of cells (default 10)")
-    trials.add_argument("--seed", type=num.seed, default=1, help="first cell's seed (default 1)")
+    trials.add_argument("--count", type=num.bounded(limits.COUNT), default=10, help="number of cells (default 10)")
+    trials.add_argument("--seed", type=num.bounded(limits.SEED), default=1, help="first cell's seed (default 1)")
     trials.add_argument("--method", choices=(*PICK_METHODS, "all"), default="all", help="method(s) (default all)")
     trials.add_argument("--host", default="127.0.0.159", help="loopback address for the cell (default 127.0.0.159)")
     trials.add_argument("--intrinsics", help="camera.yaml shared by every cell (default: calibrated from the "
@@ -1380,7 +1505,7 @@ def build_grasp_parser() -> argparse.ArgumentParser:
 
 def grasp_main(argv=None) -> int:
     """Entry point of the `grasp` console script."""
-    return _run(build_grasp_parser(), argv)
+    return _run(build_grasp_parser, argv)
 
 
 if __name__ == "__main__":

@@ -1,8 +1,10 @@
 """Argument types for the command line: one per kind of number, each refusing bad values with one clear line.
 
-Every numeric option of `calib` and `grasp` goes through one of these (argparse `type=`), so `--jobs -3`,
-`--timeout nan` or `--min-confidence 2` exit 2 with `error: argument --jobs: ...` before any work starts. Vectors
-(joint angles, poses) have one syntax everywhere: comma-separated numbers, e.g. `--joints 0,-1.57,1.57,-1.57,-1.57,0`.
+Every numeric option of `calib` and `grasp` goes through one of these (argparse `type=`) with its range from
+`calib.limits`, so `--jobs -3`, `--timeout 1e12` or `--square 20` (millimetres) exit 2 with `error: argument
+--square: must be in 0.001..0.5 m, got '20' (looks like millimetres; the unit is m)` before any work starts. Vectors
+(joint angles, poses) have one syntax everywhere: comma-separated numbers, e.g. `--joints 0,-1.57,1.57,-1.57,-1.57,0`,
+each component with its own range.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ import argparse
 import math
 import re
 import sys
+
+from calib.limits import IMAGE_SIDE_PX, JOINT_RAD, PORT, POSITION_M, PROBABILITY, ROTATION_RAD, VIEWS, Range
 
 # argparse takes "-1.57,0,..." for an option unless it looks like a negative number: also let comma vectors through
 NEGATIVE_NUMBER = re.compile(r"^-\d+$|^-\d*\.\d+$|^-[\d.][-+\d.eE]*(,[-+\d.eE]*)*$")
@@ -47,73 +51,53 @@ def _integer(text: str) -> int:
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
 
 
-def _refuse_unless(ok: bool, value, text: str, what: str):
-    """`value` when `ok`, else the argparse error `must be {what}, got 'text'`."""
-    if not ok:
-        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
-    return value
-
-
-def finite(text: str) -> float:
-    """Any finite real number (no nan, no inf)."""
-    return _number(text)
-
-
-def positive(text: str) -> float:
-    """A finite number > 0 (a length in m, a time in s, a sigma)."""
-    value = _number(text)
-    return _refuse_unless(value > 0, value, text, "positive")
-
-
-def non_negative(text: str) -> float:
-    """A finite number >= 0 (a clearance in m)."""
-    value = _number(text)
-    return _refuse_unless(value >= 0, value, text, "non-negative")
-
-
-def positive_int(text: str) -> int:
-    """An integer >= 1 (a count, a number of jobs, a width in px)."""
-    value = _integer(text)
-    return _refuse_unless(value >= 1, value, text, "a positive integer")
-
-
-def non_negative_int(text: str) -> int:
-    """An integer >= 0 (a random seed, a start index)."""
-    value = _integer(text)
-    return _refuse_unless(value >= 0, value, text, "a non-negative integer")
-
-
-seed = non_negative_int
-
-
-def view_count(text: str) -> str:
-    """`auto` or a positive integer (how many views a pick may take), as text."""
-    if text == "auto":
-        return text
-    value = _integer(text)
-    return str(_refuse_unless(value >= 1, value, text, "auto or a positive integer"))
-
-
-def in_range(low: float, high: float, integer: bool = False, unit: str = ""):
-    """A type for a number (or integer) in [low, high]; `unit` is named in the error."""
-    suffix = f" {unit}" if unit else ""
+def bounded(allowed: Range):
+    """A type for a number (an integer when `allowed.integer`) in the closed range `allowed` (see calib.limits);
+    the error names the range and, for a value that would fit in millimetres or degrees instead, that unit."""
 
     def parse(text: str):
-        value = _integer(text) if integer else _number(text)
-        if not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"must be in {low:g}..{high:g}{suffix}, got {text!r}")
+        value = _integer(text) if allowed.integer else _number(text)
+        cause = allowed.problem(value, repr(text))
+        if cause:
+            raise argparse.ArgumentTypeError(cause)
         return value
 
-    parse.__name__ = f"number in {low:g}..{high:g}"
+    parse.__name__ = f"number in {allowed.text()}"
+    parse.allowed = allowed
     return parse
 
 
-probability = in_range(0.0, 1.0)
-port = in_range(1, 65535, integer=True)
+def view_count(text: str) -> str:
+    """`auto` or an integer in limits.VIEWS (how many views a pick may take), as text."""
+    if text == "auto":
+        return text
+    value = _integer(text)
+    if VIEWS.problem(value):
+        raise argparse.ArgumentTypeError(f"must be auto or an integer in {VIEWS.text()}, got {text!r}")
+    return str(value)
 
 
-def vector(count: int):
-    """A type for `count` comma-separated finite numbers, e.g. 0,-1.57,1.57 (returned as a list of floats)."""
+view_count.allowed = VIEWS
+
+
+def image_size(text: str) -> tuple[int, int]:
+    """`WIDTHxHEIGHT` in px, each side in IMAGE_SIDE_PX and at most image_limits.MAX_PIXELS in all."""
+    from calib.image_limits import MAX_PIXELS
+
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be WIDTHxHEIGHT in px, e.g. 640x480, got {text!r}") from None
+    if IMAGE_SIDE_PX.problem(width) or IMAGE_SIDE_PX.problem(height):
+        raise argparse.ArgumentTypeError(f"each side must be in {IMAGE_SIDE_PX.text()}, got {text!r}")
+    if width * height > MAX_PIXELS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_PIXELS / 1e6:g} megapixels, got {text!r}")
+    return width, height
+
+
+def vector(ranges: tuple[Range, ...], names: tuple[str, ...]):
+    """A type for len(ranges) comma-separated finite numbers, e.g. 0,-1.57,1.57, the i-th in ranges[i] (returned as
+    a list of floats); an out-of-range component is named by `names` in the error."""
 
     def parse(text: str) -> list[float]:
         parts = [part for part in text.replace(" ", ",").split(",") if part]
@@ -121,12 +105,23 @@ def vector(count: int):
             values = [float(part) for part in parts]
         except ValueError:
             values = []
-        if len(values) != count or not all(math.isfinite(v) for v in values):
-            raise argparse.ArgumentTypeError(f"needs {count} comma-separated finite numbers, got {text!r}")
+        if len(values) != len(ranges) or not all(math.isfinite(v) for v in values):
+            raise argparse.ArgumentTypeError(f"needs {len(ranges)} comma-separated finite numbers, got {text!r}")
+        for name, part, value, allowed in zip(names, parts, values, ranges):
+            cause = allowed.problem(value, repr(part))
+            if cause:
+                raise argparse.ArgumentTypeError(f"{name} {cause}")
         return values
 
-    parse.__name__ = f"{count}-vector"
+    parse.__name__ = f"{len(ranges)}-vector"
+    parse.ranges = ranges
     return parse
+
+
+joints = vector((JOINT_RAD,) * 6, tuple(f"joint {i}" for i in range(6)))  # joint angles (rad), 0-based as the envelope
+pose = vector((POSITION_M,) * 3 + (ROTATION_RAD,) * 3, ("x", "y", "z", "rx", "ry", "rz"))  # m, rotation vector in rad
+probability = bounded(PROBABILITY)
+port = bounded(PORT)
 
 
 def _path_type(check, text: str) -> str:

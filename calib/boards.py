@@ -17,6 +17,7 @@ import numpy as np
 
 from calib.errors import InputError
 from calib.files import load_mapping
+from calib.limits import BOARD_CORNERS, BOARD_FEATURE_M
 
 DEFAULT_BOARD_FILE = Path(__file__).resolve().parent.parent / "data" / "sample_boards" / "checkerboard_9x7_20mm.yaml"
 
@@ -104,24 +105,23 @@ class Checkerboard:
 
 
 def _positive_ints(data, key, count, minimum, source, hint):
+    """`count` integers in minimum..BOARD_CORNERS.high (a board side's corners, squares or tags); InputError
+    naming `key` and the source otherwise."""
     values = data.get(key)
     if (
         not isinstance(values, (list, tuple))
         or len(values) != count
         or not all(isinstance(v, int) and not isinstance(v, bool) for v in values)
         or min(values) < minimum
+        or max(values) > BOARD_CORNERS.high
     ):
-        raise InputError(f"{key} must be {count} integers >= {minimum}: {hint}", source)
+        raise InputError(f"{key} must be {count} integers in {minimum}..{BOARD_CORNERS.high}: {hint}", source)
     return [int(v) for v in values]
 
 
-def _length_m(data, key, source, what="a positive number of metres") -> float:
-    value = data.get(key)
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value) or value <= 0:
-        raise InputError(f"{key} must be {what}", source)
-    if value > 0.5:
-        raise InputError(f"{key} {value} looks like millimetres; give metres (e.g. 0.02)", source)
-    return float(value)
+def _length_m(data, key, source) -> float:
+    """A board feature's side (m) within BOARD_FEATURE_M; a value in millimetres is named as such."""
+    return BOARD_FEATURE_M.check(data.get(key), key, source)
 
 
 def _charuco_from_description(data, source):

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.errors import InputError
 from calib.camera_formats import parse_camera_file
+from calib.camera_plausibility import check_camera_model
 from calib.files import sha256_file
 
 CAMERA_FILE_FORMAT_VERSION = 1
@@ -57,11 +57,12 @@ def camera_info_mapping(camera_matrix, dist_coeffs, image_size_px, distortion_mo
 
 def read_camera_file(path) -> CameraModel:
     """Read and check a camera file in any spelling of `calib.camera_formats` (ours, ROS, camera_info echo, OpenCV,
-    Kalibr). Our `calibration` block (rms_px, std_devs) is optional: without it those fields are None."""
+    Kalibr): every command reads camera files here, so every one refuses a model no lens has (see
+    `calib.camera_plausibility`). Our `calibration` block (rms_px, std_devs) is optional: without it those fields
+    are None."""
     fields = parse_camera_file(path)
     K = fields.camera_matrix
-    if K[0, 0] <= 0 or K[1, 1] <= 0 or not np.allclose(K[2], [0, 0, 1]) or K[1, 0] != 0 or K[2, 0] != 0:
-        raise InputError("camera_matrix is not a valid pinhole matrix (fx, fy > 0, last row 0 0 1)", path)
+    check_camera_model(K, fields.dist_coeffs, fields.image_size_px, path)
     extra = fields.extra
     rms = extra.get("rms_px")
     std_devs = extra.get("std_devs") if isinstance(extra.get("std_devs"), dict) else None

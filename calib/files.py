@@ -13,6 +13,8 @@ from pathlib import Path
 import yaml
 
 from calib.errors import InputError
+from calib.file_names import name_too_long, not_a_file, regular_file_size
+from calib.interrupts import deferred
 
 
 def sha256_file(path) -> str:
@@ -43,8 +45,10 @@ def _existing_ancestor(path: Path) -> Path:
     return Path(".")
 
 
+@deferred()
 def _check_writable_folder(folder: Path, what: Path, option) -> None:
-    """InputError unless a file can be created in `folder` (probed with a real temporary file: root ignores modes)."""
+    """InputError unless a file can be created in `folder` (probed with a real temporary file: root ignores modes;
+    Ctrl-C deferred until the probe is removed)."""
     try:
         handle, probe = tempfile.mkstemp(prefix=".write-probe.", dir=folder)
     except OSError as exc:
@@ -61,10 +65,14 @@ def _refuse(cause: str, path, option) -> InputError:
 def check_output_file(path, option: str | None = "--out") -> Path:
     """Check, before any work, that `path` can be written as a file; InputError naming the option otherwise.
 
-    Refused: an existing directory, a symlink loop, a path below a file, a folder that cannot be written.
-    Missing folders are fine (they are created when the file is written).
+    Refused: an existing directory, a symlink loop, a path below a file, a folder that cannot be written, and an
+    existing path that is not a regular file nor a symlink to one (a device such as /dev/null, a FIFO, a socket).
+    Missing folders are fine (they are created when the file is written). The path is only looked at (stat), never
+    opened.
     """
     path = Path(path)
+    if name_too_long(path):
+        raise _refuse(name_too_long(path), path, option)
     if path.is_dir():
         raise _refuse("is a directory, expected a file name", path, option)
     try:
@@ -76,6 +84,9 @@ def check_output_file(path, option: str | None = "--out") -> Path:
     base = _existing_ancestor(path.parent)
     if not base.is_dir():
         raise _refuse(f"{base} is a file, not a folder", path, option)
+    cause = _unreplaceable(path)
+    if cause:
+        raise _refuse(cause, path, option)
     _check_writable_folder(base, path, option)
     return path
 
@@ -83,6 +94,8 @@ def check_output_file(path, option: str | None = "--out") -> Path:
 def check_output_folder(path, option: str | None = "--out") -> Path:
     """Check, before any work, that `path` can be a folder we write into; InputError naming the option otherwise."""
     path = Path(path)
+    if name_too_long(path):
+        raise _refuse(name_too_long(path), path, option)
     if path.is_symlink() and not path.exists():
         raise _refuse("a dangling or looping symlink", path, option)
     base = _existing_ancestor(path)
@@ -104,26 +117,93 @@ def refuse_existing_data(folder, markers, option: str = "--out") -> None:
                          folder)
 
 
+@deferred()
 def write_file_set(files: dict) -> None:
     """Write several outputs of one command as one set: every file to a temporary name first, then all renamed.
 
-    `files` maps paths to bytes. A failure before the renames leaves none of them (and no temporary file) behind;
-    a target that is a directory is refused (InputError) before anything is written.
+    `files` maps paths to bytes. A failure before the renames leaves none of them (and no temporary file) behind.
+    A target that exists and is not a regular file (a directory, a device such as /dev/null, a FIFO, a socket, a
+    symlink to one of those or a dangling one) is refused (InputError) before anything is written, and checked again
+    right before the renames, so a rename never replaces one. A symlink to a regular file is replaced by the new
+    file; the file it pointed to is left as it was. Ctrl-C is deferred until the set is in place (see
+    calib.interrupts.deferred), so an interrupt never leaves part of a set or a temporary file.
     """
     targets = [(Path(path), data) for path, data in files.items()]
-    for path, _ in targets:
-        if path.is_dir():
-            raise InputError("output is a directory, expected a file name", path)
+    _refuse_unreplaceable(path for path, _ in targets)
     staged = []
     try:
         for path, data in targets:
             staged.append((_stage(path, data), path))
+        _refuse_unreplaceable(path for _, path in staged)
         for tmp_name, path in staged:
             os.replace(tmp_name, path)
     except BaseException:
         for tmp_name, _ in staged:
             Path(tmp_name).unlink(missing_ok=True)
         raise
+
+
+def _unreplaceable(path) -> str | None:
+    """Why an output must not be written at `path`: it exists and is not a regular file nor a symlink to one (see
+    calib.file_names.not_a_file, which only stats it), or None (a regular file, or nothing there yet)."""
+    cause = not_a_file(path)
+    return None if cause == "not found" else cause
+
+
+def _refuse_unreplaceable(paths) -> None:
+    """InputError naming the first of `paths` that an output must not replace (see _unreplaceable)."""
+    for path in paths:
+        cause = _unreplaceable(path)
+        if cause:
+            raise InputError(f"output not written: {cause}", path)
+
+
+def _same_file(a, b) -> bool:
+    """Whether two paths name one file: the same path once resolved, or, both existing, the same inode (a hard
+    link, or a symlink to it). Only stats the paths."""
+    try:
+        if Path(a).resolve() == Path(b).resolve():
+            return True
+    except (OSError, RuntimeError):
+        pass
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _path_list(given) -> list:
+    """An input's paths: none (None), one path, or a list of them."""
+    if given is None:
+        return []
+    return [given] if isinstance(given, (str, os.PathLike)) else list(given)
+
+
+def refuse_overwriting_inputs(outputs: dict, inputs: dict) -> None:
+    """InputError when a file a command will write is one of the files it reads.
+
+    `outputs` maps an option (or a description such as "the report beside --out") to the path written (None: not
+    written), `inputs` an option to a path, a list of paths or None. Paths are compared resolved and by inode, so
+    a hard link or a symlink to an input counts as that input. Paths are only looked at (stat), never opened.
+    """
+    written = [(option, path) for option, path in outputs.items() if path is not None]
+    for out_option, out_path in written:
+        for in_option, given in inputs.items():
+            for in_path in _path_list(given):
+                if _same_file(out_path, in_path):
+                    other = "" if os.fspath(in_path) == os.fspath(out_path) else f"{in_path}, "
+                    raise InputError(f"{out_option} is {other}the input {in_option}; it would be overwritten",
+                                     out_path)
+
+
+def check_outputs(outputs: dict, inputs: dict) -> None:
+    """Check, before any work, every file a command will write (`outputs`: option or description -> path, None
+    for one it will not write): each as check_output_file does, and none of them one of its `inputs` (see
+    refuse_overwriting_inputs)."""
+    for option, path in outputs.items():
+        if path is not None:
+            check_output_file(path, option)
+    refuse_overwriting_inputs(outputs, inputs)
 
 
 def _stage(path: Path, data: bytes) -> str:
@@ -163,7 +243,7 @@ def dump_yaml(data) -> str:
     return yaml.dump(data, Dumper=_SAFE_DUMPER, sort_keys=False, default_flow_style=None, width=120)
 
 
-MAX_TEXT_FILE_BYTES = 32 * 1024 * 1024  # a YAML/JSON input larger than this is refused before it is parsed
+MAX_TEXT_FILE_BYTES = 32 * 2**20  # a YAML/JSON input above 32 MiB is refused before it is parsed
 MAX_YAML_ALIASES = 20  # more is refused: k aliases can expand a document at most ~e^(k/e) times (20: ~1600x)
 
 
@@ -194,15 +274,15 @@ GuardedLoader.add_implicit_resolver("tag:yaml.org,2002:float",
 
 
 def read_text_limited(path, what: str, limit: int = MAX_TEXT_FILE_BYTES) -> str:
-    """The UTF-8 text of an input file, refused (InputError naming it) when missing, unreadable or above `limit` bytes."""
+    """The UTF-8 text of an input file (a leading byte order mark, as Excel writes one, dropped), refused
+    (InputError naming it and the cause) when missing, not a regular file (a directory, a FIFO...: see
+    calib.file_names.regular_file_size), unreadable or above `limit` bytes."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{what} not found", path)
+    size = regular_file_size(path, what)
+    if size > limit:
+        raise InputError(f"{what} is {size / 2**20:.1f} MiB, above the {limit >> 20} MiB limit", path)
     try:
-        size = path.stat().st_size
-        if size > limit:
-            raise InputError(f"{what} is {size / 1e6:.1f} MB, above the {limit / 1e6:.0f} MB limit", path)
-        return path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read {what}: {exc.__class__.__name__}", path) from None
 

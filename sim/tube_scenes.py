@@ -22,13 +22,14 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from calib.files import atomic_write_text, dump_yaml
+from calib.errors import InputError
+from calib.files import atomic_write_text, dump_yaml, load_mapping, write_file_set
 from calib.transforms import invert
 from grasp.depth.boundaries import outline_labels
 from grasp.depth.camera import Intrinsics, cleargrasp_intrinsics_text
 from grasp.depth.dataset import (INTRINSICS_FILE, MASK_SUFFIX, NORMALS_SUFFIX, OUTLINES_SUFFIX, RAW_DEPTH_SUFFIX,
                                  RGB_SUFFIXES, TRUE_DEPTH_SUFFIX, TUBES_SUFFIX)
-from grasp.depth.images import write_exr, write_jpeg, write_png
+from grasp.depth.images import exr_bytes, jpeg_bytes, read_mask, rgb_png_bytes
 from sim import raycast
 from sim.camera_model import d435i_color_camera
 from sim.raycast import (RACK, TABLE, TUBE_SIDE, TUBE_TOP, Hits, Look, box_hit, camera_rays, cylinder_hit, disk_hit,
@@ -149,7 +150,8 @@ def tube_truth(scene: TubeScene, hits: Hits) -> list[dict]:
 
 
 def write_scene(out_dir: Path, index: int, seed: int, size_px=(640, 480)) -> str:
-    """Render scene `index` of `seed` and write its ClearGrasp-layout files into out_dir; returns the prefix."""
+    """Render scene `index` of `seed` and write its ClearGrasp-layout files into out_dir as one set
+    (calib.files.write_file_set, P-tubes.yaml renamed last); returns the prefix."""
     rng = np.random.default_rng([seed, index])
     intrinsics = camera_intrinsics(size_px)
     scene = draw_scene(rng)
@@ -158,23 +160,50 @@ def write_scene(out_dir: Path, index: int, seed: int, size_px=(640, 480)) -> str
     normals = camera_normals(scene, hits.normal)
     truth_depth = np.where(np.isfinite(hits.depth), hits.depth, np.nan).astype(np.float32)
     mask = hits.tube >= 0
-    prefix = f"{index:09d}"
-    write_jpeg(out_dir / (prefix + RGB_SUFFIXES[0]), render_rgb(scene.look, scene.T_world_cam, hits, background, normals, intrinsics, rng))
-    write_exr(out_dir / (prefix + RAW_DEPTH_SUFFIX), sensor_depth(hits, background, normals, intrinsics, rng))
-    write_exr(out_dir / (prefix + TRUE_DEPTH_SUFFIX), truth_depth)
-    write_exr(out_dir / (prefix + NORMALS_SUFFIX), normals)
-    write_png(out_dir / (prefix + MASK_SUFFIX), (mask * 255).astype(np.uint8))
+    prefix = scene_prefix(index)
     outline_width_px = 3 if size_px[0] >= 480 else 1  # about 4 px wide at 640x480, 2 px below
-    write_png(out_dir / (prefix + OUTLINES_SUFFIX), outline_labels(truth_depth, normals, outline_width_px))
     record = {"seed": seed, "index": index, "tubes": tube_truth(scene, hits),
               "T_world_cam": [[round(float(v), 9) for v in row] for row in scene.T_world_cam]}
-    atomic_write_text(out_dir / (prefix + TUBES_SUFFIX), dump_yaml(record))
+    write_file_set({
+        out_dir / (prefix + RGB_SUFFIXES[0]): jpeg_bytes(render_rgb(scene.look, scene.T_world_cam, hits, background,
+                                                                    normals, intrinsics, rng)),
+        out_dir / (prefix + RAW_DEPTH_SUFFIX): exr_bytes(sensor_depth(hits, background, normals, intrinsics, rng)),
+        out_dir / (prefix + TRUE_DEPTH_SUFFIX): exr_bytes(truth_depth),
+        out_dir / (prefix + NORMALS_SUFFIX): exr_bytes(normals),
+        out_dir / (prefix + MASK_SUFFIX): rgb_png_bytes((mask * 255).astype(np.uint8)),
+        out_dir / (prefix + OUTLINES_SUFFIX): rgb_png_bytes(outline_labels(truth_depth, normals, outline_width_px)),
+        out_dir / (prefix + TUBES_SUFFIX): dump_yaml(record).encode("utf-8"),
+    })
     return prefix
 
 
-def generate_tube_scenes(out_dir, count: int, seed: int = DEFAULT_SEED, size_px=(640, 480)) -> list[str]:
-    """Write `count` scenes (deterministic from seed) and camera_intrinsics.yaml into out_dir; returns prefixes."""
+def scene_prefix(index: int) -> str:
+    """The file prefix of scene `index`."""
+    return f"{index:09d}"
+
+
+def pending_scenes(out_dir: Path, count: int, seed: int, size_px) -> list[int]:
+    """Indices below `count` whose scene is not in out_dir yet (no P-tubes.yaml). InputError when a scene there is
+    of another seed or image size: the folder holds (part of) another data set."""
+    for tubes in sorted(out_dir.glob("*" + TUBES_SUFFIX)):
+        seed_there = load_mapping(tubes, "scene record").get("seed")
+        height, width = read_mask(tubes.with_name(tubes.name.removesuffix(TUBES_SUFFIX) + MASK_SUFFIX)).shape
+        if seed_there != seed or (width, height) != tuple(size_px):
+            raise InputError(f"--out: holds scenes of another data set ({tubes.name}: seed {seed_there}, "
+                             f"{width}x{height} px); give --force to overwrite it", out_dir)
+    return [index for index in range(count) if not (out_dir / (scene_prefix(index) + TUBES_SUFFIX)).exists()]
+
+
+def generate_tube_scenes(out_dir, count: int, seed: int = DEFAULT_SEED, size_px=(640, 480),
+                         resume: bool = True) -> list[str]:
+    """Write `count` scenes (deterministic from seed) into out_dir, then camera_intrinsics.yaml, which marks the set
+    complete; returns the prefixes written now. With resume the scenes already there are kept (an interrupted run
+    goes on where it stopped; InputError when they belong to another seed or size, see pending_scenes); without,
+    every scene is written again."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    todo = pending_scenes(out_dir, count, seed, size_px) if resume else range(count)
+    (out_dir / INTRINSICS_FILE).unlink(missing_ok=True)  # the set is incomplete until its scenes are all there
+    written = [write_scene(out_dir, index, seed, size_px) for index in todo]
     atomic_write_text(out_dir / INTRINSICS_FILE, cleargrasp_intrinsics_text(camera_intrinsics(size_px), "D435i"))
-    return [write_scene(out_dir, index, seed, size_px) for index in range(count)]
+    return written

@@ -49,9 +49,10 @@ def assert_clean_input_error(proc: subprocess.CompletedProcess, *fragments: str)
 
 @contextmanager
 def bounded(seconds: float):
-    """Run a block of blocking ur_rtde calls (they have no timeouts of their own); if it takes longer than
-    `seconds`, dump the stacks and end the run."""
-    faulthandler.dump_traceback_later(seconds, exit=True)
+    """Run a block of blocking calls (ur_rtde's have no timeouts of their own, an opened FIFO blocks); if it takes
+    longer than `seconds`, dump the stacks and end the run. The dump goes to the process's own stderr, so this also
+    works while capsys holds sys.stderr."""
+    faulthandler.dump_traceback_later(seconds, exit=True, file=sys.__stderr__)
     try:
         yield
     finally:

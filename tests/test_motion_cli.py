@@ -90,7 +90,7 @@ def test_unreachable_pose_exits_1_with_ok_false(request_args):
     (["--from-q=1,2,3", "--to-pose=0.4,0,0.3,3.14,0,0"], ["argument --from-q", "needs 6 comma-separated"]),
     (["--from-q=0,0,0,0,0,0", "--to-pose=0.4,0,0.3,x,0,0"], ["argument --to-pose", "needs 6"]),
     (["--from-q=0,0,0,0,0,0", "--to-pose=0.4,0,0.3,3.14,0,0", "--clearance=-1"],
-     ["argument --clearance", "must be non-negative"]),
+     ["argument --clearance", "must be in 0..0.5 m"]),
 ])
 def test_bad_arguments_exit_2(args, fragments):
     assert_clean_input_error(run_cli("plan", *args, timeout=120, script="grasp"), *fragments)

@@ -151,7 +151,8 @@ def test_scene_yaml_round_trip(tmp_path, scene):
 @pytest.mark.parametrize("mapping, fragment", [
     ({"robot": "ur10"}, "robot must be one of"),
     ({"clearence_m": 0.01}, "unknown scene key 'clearence_m'"),
-    ({"clearance_m": -0.01}, "clearance_m must be non-negative"),
+    ({"clearance_m": -0.01}, "clearance_m must be in 0..0.5 m"),
+    ({"rack": {"center_m": [450, 0, 30], "size_m": [0.2, 0.1, 0.06]}}, "looks like millimetres"),
     ({"table": {"center_m": [0, 0], "size_m": [1, 1, 1]}}, "table.center_m must be a list of 3 numbers"),
     ({"rack": {"center_m": [0, 0, 0]}}, "rack needs size_m"),
     ({"tubes": {"positions_m": [[0.4, 0.0]]}}, "tubes need a rack"),

@@ -84,7 +84,7 @@ def test_robot_move_dry_run_and_refusals():
     assert "would send: moveJ(q=[0.200000, -1.400000" in proc.stdout
     proc = run_cli("robot", "move", "--host", "127.0.0.32", "--joints", "0,0,9,0,0,0", "--dry-run",
                    script="grasp")
-    assert_clean_input_error(proc, "joint 2 at 9.0000 rad")
+    assert_clean_input_error(proc, "--joints", "joint 2 must be in -6.28319..6.28319 rad, got '9'")
 
 
 def test_robot_status_and_move_commands(emulator):

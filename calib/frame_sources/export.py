@@ -16,6 +16,8 @@ from calib.errors import InputError
 from calib.files import atomic_write_bytes, atomic_write_text, dump_yaml, utc_now_iso
 from calib.frame_sources.realsense import RecordingEnded
 
+FRAMES_FILE, FACTORY_CAMERA_FILE = "frames.yaml", "factory_camera.yaml"
+
 
 def png_bytes(image: np.ndarray) -> bytes:
     """PNG encoding of a grey/BGR uint8 or a uint16 image."""
@@ -28,6 +30,13 @@ def png_bytes(image: np.ndarray) -> bytes:
 def depth_png_bytes(depth_m) -> bytes:
     """16-bit PNG of a depth image in millimetres (metres in, 0 or non-finite = no depth)."""
     return png_bytes(np.clip(np.round(np.nan_to_num(depth_m) * 1000.0), 0, 65535).astype(np.uint16))
+
+
+def named_outputs(out_dir) -> dict:
+    """The files of an export whose names do not depend on the frames, by what they are (checked before it
+    starts)."""
+    out_dir = Path(out_dir)
+    return {f"{name} in --out": out_dir / name for name in (FRAMES_FILE, FACTORY_CAMERA_FILE)}
 
 
 def export_frames(source, out_dir, every: int = 1, limit: int | None = None, on_frame=None) -> Path:
@@ -58,7 +67,7 @@ def export_frames(source, out_dir, every: int = 1, limit: int | None = None, on_
         raise InputError(f"camera {source.spec}: no frames to export")
     factory = getattr(source, "factory_camera_mapping", None)
     if factory is not None:
-        atomic_write_text(out_dir / "factory_camera.yaml", dump_yaml(factory()))
-    frames_path = out_dir / "frames.yaml"
+        atomic_write_text(out_dir / FACTORY_CAMERA_FILE, dump_yaml(factory()))
+    frames_path = out_dir / FRAMES_FILE
     atomic_write_text(frames_path, dump_yaml({"source": source.spec, "exported": utc_now_iso(), "frames": entries}))
     return frames_path

@@ -49,7 +49,10 @@ def _csv_entries(text: str, path) -> list[dict]:
         except ValueError:
             raise InputError(f"line {number}: x..rz must be numbers, got {[row[i] for i in columns[1:]]}",
                              path) from None
-        entries.append({"image": row[columns[0]].strip(), "tcp_pose": values})
+        image = row[columns[0]].strip()
+        if not image:
+            raise InputError(f"line {number}: the image column is empty (the image file name of this pose)", path)
+        entries.append({"image": image, "tcp_pose": values})
     return entries
 
 
@@ -134,6 +137,10 @@ def pose_entries(path, role: str, what: str) -> list[dict]:
     if "samples" in data and "poses" not in data:
         return _easy_handeye2_entries(data, role, path)
     entries = data.get("poses")
+    if isinstance(entries, dict):
+        lacks = "" if "image" in entries else "; and it lacks the key 'image' (the image file name of the pose)"
+        raise InputError(f"'poses' holds one mapping ({', '.join(map(str, entries))}), not a list: start each "
+                         f"entry with '- image: NAME'{lacks}", path)
     if not isinstance(entries, list) or not entries:
         raise InputError("'poses' must be a non-empty list (or give an easy_handeye2 .samples, a MoveIt "
                          "Calibration samples YAML or an image,x,y,z,rx,ry,rz CSV)", path)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -17,7 +17,8 @@ ORTHONORMAL_TOLERANCE = 1e-6
 
 @dataclass(frozen=True)
 class HandEyeCalibration:
-    """A calibrated chain Y = A_i X C_i (see calib.handeye.chain) as stored in handeye.yaml."""
+    """A calibrated chain Y = A_i X C_i (see calib.handeye.chain) as stored in handeye.yaml; `training_images` maps
+    the names of the images it was solved from to their sha256 (empty for pose-only data)."""
 
     setup: str
     X: np.ndarray
@@ -28,6 +29,7 @@ class HandEyeCalibration:
     sigma_rotation_rad: np.ndarray
     sha256: str
     path: str
+    training_images: dict = field(default_factory=dict)
 
 
 def _transform(data, key, path) -> np.ndarray:
@@ -60,7 +62,10 @@ def read_handeye_file(path) -> HandEyeCalibration:
     except (TypeError, ValueError, AttributeError):
         raise InputError("uncertainty_1sigma holds malformed numbers", path) from None
     intrinsics = data.get("intrinsics") if isinstance(data.get("intrinsics"), dict) else {}
+    inputs = data.get("inputs_sha256") if isinstance(data.get("inputs_sha256"), dict) else {}
+    training = inputs.get("images") if isinstance(inputs.get("images"), dict) else {}
     return HandEyeCalibration(
         setup, _transform(data, names.x, path), _transform(data, names.y, path), board_from_description(board, path),
         intrinsics.get("sha256"), sigma_t, sigma_r, sha256_file(path), str(path),
+        {str(name): str(digest) for name, digest in training.items()},
     )

@@ -34,4 +34,4 @@ def board_views_for_camera(images, board, camera, detector, camera_path):
         cw, ch = camera.image_size_px
         raise InputError(f"intrinsics are for {cw}x{ch} images but the images are {w}x{h}", camera_path)
     views = [make_right_handed(v, board.pattern_size) for v in detection.views] if board.symmetric else detection.views
-    return paths, views, [p.name for p in detection.not_found]
+    return paths, views, detection.not_found_names

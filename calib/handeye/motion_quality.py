@@ -16,7 +16,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from calib.errors import InputError
-from calib.transforms import invert
+from calib.transforms import invert, transform_distance
 
 MIN_VIEWS = 3
 RECOMMENDED_VIEWS = 10
@@ -25,8 +25,29 @@ GOOD_ROTATION_DEG = 30.0
 MIN_AXIS_SPREAD_DEG = 10.0
 GOOD_AXIS_SPREAD_DEG = 30.0
 
+SAME_POSE_M, SAME_POSE_RAD = 1e-4, 1e-4  # robot poses closer than 0.1 mm and 0.006 deg are one pose
 ADVICE = ("add stations that tilt the camera 20-40 deg about different axes (pitch the flange forward and back, "
           "roll it left and right, and turn it about the optical axis) while keeping the board in view")
+
+
+def refuse_unmoved_robot(robot: dict, path) -> None:
+    """InputError naming the pose file when its poses ({name: T_base_ee}) hold fewer than MIN_VIEWS different
+    poses (within SAME_POSE_M / SAME_POSE_RAD) though there are enough views: the robot did not move between them."""
+    groups: list[tuple[np.ndarray, list[str]]] = []
+    for name, T in robot.items():
+        for first, names in groups:
+            distance_m, angle_rad = transform_distance(first, T)
+            if distance_m < SAME_POSE_M and angle_rad < SAME_POSE_RAD:
+                names.append(name)
+                break
+        else:
+            groups.append((T, [name]))
+    if len(robot) < MIN_VIEWS or len(groups) >= MIN_VIEWS:
+        return
+    names = max((names for _, names in groups), key=len)
+    raise InputError(f"the robot poses are identical for {len(names)} of the {len(robot)} views ({names[0]}, "
+                     f"{names[1]}, ...): the robot did not move between views (or the pose was logged once); "
+                     f"hand-eye needs at least {MIN_VIEWS} different poses", path)
 
 
 def _motions(A_list):

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from calib.camera_file import read_camera_file
-from calib.errors import InputError
+from calib.errors import CheckFailed, InputError
 from calib.files import sha256_file
 from calib.handeye import robust
 from calib.handeye.board_poses import (
@@ -15,9 +15,10 @@ from calib.handeye.board_poses import (
 )
 from calib.handeye.chain import CHAIN_NAMES, require_setup, robot_side
 from calib.handeye.closed_form import board_from_x, compare_methods
+from calib.handeye.conventions import check_conventions, check_intrinsics
 from calib.handeye.inputs import board_views_for_camera, pair_by_name
 from calib.handeye.leave_one_out import leave_one_out, refinement_predicts_worse
-from calib.handeye.motion_quality import assess_motion
+from calib.handeye.motion_quality import assess_motion, refuse_unmoved_robot
 from calib.handeye.pose_file import read_camera_poses, read_robot_poses
 from calib.handeye.refine import RefinementOptions, refine_chain
 from calib.handeye.refine_poses import refine_chain_from_poses
@@ -52,6 +53,7 @@ class HandEyeRun:
     per_view_corrected_rms_px: dict = field(default_factory=dict)
     robot_noise: dict | None = None
     leave_one_out: dict = field(default_factory=dict)
+    input_checks: list = field(default_factory=list)
 
 
 # UR repeatability (UR5 datasheet: +-0.1 mm) and a matching rotation, as RMS of the pose error's magnitude.
@@ -123,7 +125,10 @@ def _exclude(indices, reason_of, names, excluded) -> list[int]:
 
 @dataclass
 class _Observations:
-    """The views entering the solve: names, robot side A_i, board poses C_i, corners (None for pose-only data)."""
+    """The views entering the solve: names, robot side A_i, board poses C_i, corners (None for pose-only data).
+
+    `detected_C` are the board poses in the detector's corner order (before the half turns), `turn` the board's half
+    turn when its corner order is ambiguous (else None)."""
 
     names: list
     A: list
@@ -134,6 +139,8 @@ class _Observations:
     turned: list = field(default_factory=list)
     not_found: list = field(default_factory=list)
     pnp_rms_px: dict = field(default_factory=dict)
+    detected_C: list = field(default_factory=list)
+    turn: np.ndarray | None = None
 
     def kept(self, items):
         return [items[i] for i in self.keep]
@@ -148,11 +155,12 @@ def _from_images(images, board, camera, camera_path, robot, poses_path, setup, d
     names = [v.name for v in views]
     A = [robot_side(robot[n], setup) for n in names]
     C = [p.T_cam_board for p in poses]
+    # id boards (ChArUco, AprilGrid) have one corner order only
+    turn = half_turn_transform(board.pattern_size, board.square_size_m) if board.symmetric else None
     obs = _Observations(names, A, C, views, list(range(len(names))), not_found=not_found,
-                        pnp_rms_px={n: p.rms_px for n, p in zip(names, poses)})
+                        pnp_rms_px={n: p.rms_px for n, p in zip(names, poses)}, detected_C=list(C), turn=turn)
     flags, refused = np.zeros(len(A), bool), []
-    if board.symmetric and len(A) >= 2:  # id boards (ChArUco, AprilGrid) have one corner order only
-        turn = half_turn_transform(board.pattern_size, board.square_size_m)
+    if turn is not None and len(A) >= 2:
         flags, refused = choose_consistent_orders(A, C, turn)
     for i, flag in enumerate(flags):
         if flag:
@@ -218,13 +226,30 @@ def _refine(obs, A_used, C_used, X0, Y0, camera, options, warnings):
     return refinement, refit
 
 
+def _check_inputs(obs, poses_path, camera_poses_path, setup, camera, camera_path, force, warnings) -> list:
+    """The verdicts of `calib.handeye.conventions` on all observed views. A failed one raises CheckFailed naming
+    it, or with `force` becomes a warning."""
+    verdicts = []
+    if obs.views is not None:
+        verdicts.append(check_intrinsics(obs.views, camera, list(obs.pnp_rms_px.values()), camera_path))
+    verdicts.append(check_conventions(obs.names, poses_path, setup, obs.detected_C if obs.views is not None else None,
+                                      obs.turn, camera_poses_path))
+    failed = [verdict.message for verdict in verdicts if not verdict.passed]
+    if failed and not force:
+        raise CheckFailed("; ".join(failed) + "; nothing written (--force writes the result anyway)")
+    warnings.extend(f"{message} (written anyway: --force)" for message in failed)
+    return verdicts
+
+
 def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_poses_path=None,
                       setup="eye-in-hand", options=RefinementOptions(), detector="classic",
-                      with_leave_one_out=True) -> HandEyeRun:
+                      with_leave_one_out=True, force=False) -> HandEyeRun:
     """Solve the hand-eye chain (see `calib.handeye.chain`) from a pose file and board images or board poses.
 
-    With `with_leave_one_out`, every method is also refitted once per view without it (see
-    `calib.handeye.leave_one_out`); that costs one refinement per view.
+    The inputs are checked first (`calib.handeye.conventions`): intrinsics that do not fit the images, or poses
+    that fit another reading far better than the given one, raise CheckFailed before the solve, unless `force`
+    (then the solve goes on with a warning). With `with_leave_one_out`, every method is also refitted once per view
+    without it (see `calib.handeye.leave_one_out`); that costs one refinement per view.
     """
     if (images is None) == (camera_poses_path is None):
         raise InputError("give exactly one of --images DIR or --camera-poses FILE")
@@ -233,6 +258,7 @@ def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_p
     require_setup(setup)
     camera = read_camera_file(camera_path) if camera_path is not None else None
     robot = read_robot_poses(poses_path)
+    refuse_unmoved_robot(robot, poses_path)
     inputs = {"poses": sha256_file(poses_path), "intrinsics": camera.source_sha256 if camera else None}
     if images is not None:
         obs = _from_images(images, board, camera, camera_path, robot, poses_path, setup, detector, inputs)
@@ -240,6 +266,9 @@ def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_p
         obs = _from_camera_poses(camera_poses_path, robot, poses_path, setup, inputs)
     if len(obs.keep) < 3:
         raise InputError(f"only {len(obs.keep)} usable view(s); hand-eye needs at least 3")
+    input_warnings = []
+    input_checks = _check_inputs(obs, poses_path, camera_poses_path, setup, camera, camera_path, force,
+                                 input_warnings)
     with_corners = obs.views is not None
     chain_out = robust.find_chain_outliers(obs.kept(obs.A), obs.kept(obs.C),
                                            obs.kept(obs.views) if with_corners else None,
@@ -248,7 +277,7 @@ def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_p
                               "image/pose pairing, or the board or camera moved)", obs.kept(obs.names), obs.excluded)
     obs.keep = [obs.keep[k] for k in kept_positions]
     names, A_used, C_used = obs.kept(obs.names), obs.kept(obs.A), obs.kept(obs.C)
-    warnings = assess_motion(A_used)
+    warnings = input_warnings + assess_motion(A_used)
     methods = compare_methods(A_used, C_used)
     X0 = _initial_method(methods)
     Y0 = board_from_x(A_used, X0, C_used)
@@ -268,5 +297,5 @@ def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_p
         refinement.sigma_rotation_rad, methods, names, {n: robot[n] for n in names}, dict(zip(names, C_used)),
         per_view, obs.excluded, obs.not_found, obs.turned, warnings, board, camera, inputs, refinement,
         refinement.noise["sigmas"].get("pixel"), options, obs.pnp_rms_px,
-        dict(zip(names, refinement.per_view_corrected_rms_px)), noise, table,
+        dict(zip(names, refinement.per_view_corrected_rms_px)), noise, table, input_checks,
     )

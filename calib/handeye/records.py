@@ -107,6 +107,7 @@ def handeye_mapping(run, camera_path, camera_poses_only=False, frames=None) -> d
         "board_not_found": run.not_found,
         "half_turned_views": run.turned,
         "warnings": run.warnings,
+        "input_checks": [verdict.as_record() for verdict in run.input_checks],
         "board": run.board.describe() if run.board is not None else None,
         "intrinsics": {"file": str(Path(camera_path).name), "sha256": run.inputs["intrinsics"]} if camera_path else None,
         "inputs_sha256": run.inputs,
@@ -119,9 +120,14 @@ def report_path_for(handeye_path) -> Path:
     return handeye_path.with_name(handeye_path.stem + "_report.png")
 
 
-def write_handeye_outputs(run, out_path, camera_path, camera_poses_only=False, frames=None) -> tuple[Path, Path]:
-    """Write the report and handeye.yaml as one set (both appear together or neither); returns both paths."""
+def write_handeye_outputs(run, out_path, camera_path, camera_poses_only=False, frames=None,
+                          with_report=True) -> tuple[Path, Path | None]:
+    """Write the report and handeye.yaml as one set (both appear together or neither); returns both paths.
+    `with_report=False` writes handeye.yaml alone; the report path returned is then None."""
     mapping = handeye_mapping(run, camera_path, camera_poses_only, frames)
-    report = report_path_for(out_path)
-    write_file_set({report: handeye_report_png(run), Path(out_path): dump_yaml(mapping).encode("utf-8")})
+    files = {Path(out_path): dump_yaml(mapping).encode("utf-8")}
+    report = report_path_for(out_path) if with_report else None
+    if report is not None:
+        files[report] = handeye_report_png(run)
+    write_file_set(files)
     return Path(out_path), report

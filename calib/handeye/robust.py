@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import math
 
 import cv2
 import numpy as np
@@ -44,16 +45,16 @@ def chain_residuals_px(A_list, X, Y, views, camera) -> np.ndarray:
     return np.array(out)
 
 
-def _samples(n, rng):
+def _samples(n, rng, trials):
+    """Every set of RANSAC_SAMPLE views when there are at most `trials` of them, else `trials` random ones."""
     size = min(RANSAC_SAMPLE, n)
-    combos = list(itertools.combinations(range(n), size))
-    if len(combos) <= RANSAC_TRIALS:
-        return combos
-    return [tuple(rng.choice(n, size, replace=False)) for _ in range(RANSAC_TRIALS)]
+    if math.comb(n, size) <= trials:
+        return list(itertools.combinations(range(n), size))
+    return [tuple(rng.choice(n, size, replace=False)) for _ in range(trials)]
 
 
 @contextlib.contextmanager
-def _quiet_opencv():
+def quiet_opencv():
     """Silence OpenCV's log while degenerate samples are tried (calibrateHandEye logs instead of raising)."""
     level = cv2.utils.logging.getLogLevel()
     cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
@@ -63,8 +64,9 @@ def _quiet_opencv():
         cv2.utils.logging.setLogLevel(level)
 
 
-def find_chain_outliers(A_list, C_list, views=None, camera=None, seed=0) -> list[int]:
-    """Indices of views that disagree with the consensus of the others (see the module docstring).
+def find_chain_outliers(A_list, C_list, views=None, camera=None, seed=0, trials=RANSAC_TRIALS) -> list[int]:
+    """Indices of views that disagree with the consensus of the others (see the module docstring), from at most
+    `trials` random sets of views.
 
     With `views` and `camera`, agreement is measured in pixels by reprojecting the corners; without them (board
     poses from another detector), by the deviation of Y_i in mm and degrees, each over its floor.
@@ -82,9 +84,9 @@ def find_chain_outliers(A_list, C_list, views=None, camera=None, seed=0) -> list
         return np.maximum(mm / POSE_FLOOR_MM, deg / POSE_FLOOR_DEG)
 
     best, best_median = None, np.inf
-    for sample in _samples(n, rng):
+    for sample in _samples(n, rng, trials):
         try:
-            with _quiet_opencv():
+            with quiet_opencv():
                 r = residuals(sample)
         except (cv2.error, np.linalg.LinAlgError, ValueError):  # a degenerate sample
             continue

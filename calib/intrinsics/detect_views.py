@@ -9,7 +9,7 @@ from pathlib import Path
 
 import cv2
 
-from calib.errors import InputError
+from calib.errors import InputError, printable
 from calib.intrinsics.image_set import read_gray_with_hash
 from calib.views import ObservedView
 
@@ -24,6 +24,11 @@ class ImageOutcome:
     view: ObservedView | None
     refused: str | None = None
 
+    @property
+    def name(self) -> str:
+        """The image's file name, printable (calib.errors.printable): the view's name."""
+        return printable(self.path.name)
+
 
 @dataclass
 class DetectionRun:
@@ -37,8 +42,9 @@ class DetectionRun:
         return [o.view for o in self.outcomes if o.view is not None]
 
     @property
-    def not_found(self) -> list[Path]:
-        return [o.path for o in self.outcomes if o.view is None and o.refused is None]
+    def not_found_names(self) -> list[str]:
+        """The printable names of the images where the board was not found."""
+        return [o.name for o in self.outcomes if o.view is None and o.refused is None]
 
     @property
     def refused(self) -> list[ImageOutcome]:
@@ -56,7 +62,7 @@ def _detect_one(path: Path, board, detector: str) -> ImageOutcome:
     if refused is not None:
         return ImageOutcome(path, size, None, refused)
     view = ObservedView(
-        name=path.name,
+        name=printable(path.name),
         image_points_px=detection.image_points_px,
         object_points_m=detection.object_points_m,
         method=detection.method,

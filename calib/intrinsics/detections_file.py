@@ -10,6 +10,7 @@ import numpy as np
 
 from calib.errors import InputError
 from calib.files import load_mapping
+from calib.image_limits import check_image_size
 from calib.views import ObservedView
 
 
@@ -33,6 +34,7 @@ def load_detections(path) -> tuple[tuple[int, int], list[ObservedView]]:
         or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in size)
     ):
         raise InputError("image_size must be [width, height] in pixels", path)
+    check_image_size(size[0], size[1], path, "image_size")
     entries = data.get("views")
     if not isinstance(entries, list) or not entries:
         raise InputError("views must be a non-empty list", path)

@@ -68,7 +68,7 @@ def calibrate_from_images(images, board, options=None, detector="classic", jobs=
     solved = solve_and_assess(detection.views, detection.image_size_px, options, working_distance_m)
     inputs = {"images": {v.name: v.source_sha256 for v in detection.views}}
     return IntrinsicsRun(board=board, inputs=inputs, detection=detection,
-                         not_found=[p.name for p in detection.not_found], **solved)
+                         not_found=detection.not_found_names, **solved)
 
 
 def calibrate_from_detections(path, options=None, working_distance_m=None):

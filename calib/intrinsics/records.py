@@ -37,7 +37,7 @@ def camera_file_mapping(run, camera_name="camera") -> dict:
         "rejected_views": [{"name": f.view.name, "rms_px": round(f.rms_px, 5)} for f in result.rejected],
         "outlier_rule": {"ratio_to_median": zhang.OUTLIER_RATIO, "floor_px": zhang.OUTLIER_FLOOR_PX},
         "board_not_found": list(run.not_found),
-        "grids_refused": ({o.path.name: o.refused for o in run.detection.refused} if run.detection else {}),
+        "grids_refused": ({o.name: o.refused for o in run.detection.refused} if run.detection else {}),
         "verdict": run.verdict.as_dict() if run.verdict else None,
         "model_choice": run.model_choice.as_dict() if run.model_choice else None,
         "projection_uncertainty_px": uncertainty_record(run),

@@ -74,10 +74,30 @@ def _image_map_panel(ax, image_map, image_size_px, title):
     for name, value in image_map.at_corners_and_centre().items():
         u = {"centre": width / 2, "top_left": 0.1 * width, "bottom_left": 0.1 * width}.get(name, 0.9 * width)
         v = {"centre": height / 2, "top_left": 0.08 * height, "top_right": 0.08 * height}.get(name, 0.92 * height)
-        ax.text(u, v, f"{value:.2f}", color="c", fontsize=8, ha="center", va="center")
+        ax.text(u, v, f"{value:.2f}", color="white", fontsize=10, fontweight="bold", ha="center", va="center",
+                bbox={"facecolor": "black", "alpha": 0.7, "edgecolor": "none", "pad": 2})
     ax.set_title(title, fontsize=9)
     ax.set_xlabel("u (px)")
     plt.colorbar(shown, ax=ax, fraction=0.035, label="px")
+
+
+DISTORTION_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")  # OpenCV's order
+
+
+def camera_lines(result) -> list[str]:
+    """The fitted camera as text: fx fy cx cy and each distortion coefficient, with their 1-sigma when known."""
+    K, sd = result.camera_matrix, result.std_devs
+
+    def value(name, number, digits):
+        sigma = f" +-{sd[name]:.{digits}f}" if name in sd else ""
+        return f"{name} {number:.{digits}f}{sigma}"
+
+    lines = ["  ".join(value(n, K[r, c], 2) for n, r, c in (("fx", 0, 0), ("fy", 1, 1))) + " px",
+             "  ".join(value(n, K[r, c], 2) for n, r, c in (("cx", 0, 2), ("cy", 1, 2))) + " px",
+             f"distortion ({result.options.ros_model}):"]
+    coefficients = [value(n, v, 5) for n, v in zip(DISTORTION_NAMES, np.ravel(result.dist_coeffs))]
+    lines += ["  " + "  ".join(coefficients[i:i + 2]) for i in range(0, len(coefficients), 2)]
+    return lines
 
 
 def intrinsics_report_png(run, worst_view_text: str, title: str) -> bytes:
@@ -99,6 +119,7 @@ def intrinsics_report_png(run, worst_view_text: str, title: str) -> bytes:
                      "Cross-validation: two halves of the views differ by (px)")
     model = figure.add_subplot(grid[1, 2])
     model.axis("off")
+    model.text(0, 1, "\n".join(camera_lines(result)), va="top", fontsize=10, family="monospace")
     lines = [f"model: {result.options.ros_model}, fix_k3={result.options.fix_k3}, "
              f"zero_tangential={result.options.zero_tangential}, fix_aspect={result.options.fix_aspect}"]
     if run.model_choice is not None:
@@ -107,7 +128,8 @@ def intrinsics_report_png(run, worst_view_text: str, title: str) -> bytes:
         lines.append("verdict: " + ("PASS" if run.verdict.passed else "FAIL: " + "; ".join(run.verdict.failures)))
     lines += [f"weak data: {finding.message}. Advice: {finding.advice}" for finding in run.findings] or \
         ["weak data: none found (views, coverage, tilt and fx precision are sufficient)"]
-    model.text(0, 1, "\n".join(textwrap.fill(line, 62) for line in lines), va="top", fontsize=8, family="monospace")
+    model.text(0, 0.62, "\n".join(textwrap.fill(line, 62) for line in lines), va="top", fontsize=8,
+               family="monospace")
     note = figure.add_subplot(grid[2, :])
     note.axis("off")
     note.text(0, 0.95, "\n".join(textwrap.wrap(worst_view_text, 170)), va="top", fontsize=9, family="monospace")

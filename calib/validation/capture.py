@@ -15,6 +15,7 @@ from calib.capture.session import flange_pose, grab_still, wait_steady
 from calib.errors import InputError
 from calib.files import atomic_write_bytes, atomic_write_text, dump_yaml, load_mapping
 from calib.frame_sources.export import png_bytes
+from calib.limits import JOINT_RAD
 from calib.transforms import to_ur_pose
 
 
@@ -30,11 +31,10 @@ def read_check_poses(path) -> list[tuple[str, list]]:
         q = entry.get("q") if isinstance(entry, dict) else None
         if not isinstance(name, str) or not name or name in names:
             raise InputError(f"check_poses[{index}] needs a unique name", path)
-        if not isinstance(q, list) or len(q) != 6 or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                             for v in q):
+        if not isinstance(q, list) or len(q) != 6:
             raise InputError(f"check pose {name!r}: q must be 6 joint angles in radians", path)
         names.add(name)
-        poses.append((name, [float(v) for v in q]))
+        poses.append((name, [JOINT_RAD.check(v, f"check pose {name!r}: q[{i}]", path) for i, v in enumerate(q)]))
     return poses
 
 

@@ -28,6 +28,11 @@ def default_record_path(handeye_path) -> Path:
     return Path(handeye_path).with_name(DEFAULT_RECORD_NAME)
 
 
+def log_path_for(record_path) -> Path:
+    """The append-only log beside a verification record: verification_log.jsonl in its folder."""
+    return Path(record_path).with_name(LOG_NAME)
+
+
 def record_digest(record: dict) -> str:
     """sha256 of a record's canonical JSON, the `record_sha256` field left out."""
     content = {k: v for k, v in record.items() if k != "record_sha256"}
@@ -47,8 +52,9 @@ def _plain(value):
     return value
 
 
-def build_record(kind, result, thresholds, camera, handeye, inputs) -> dict:
-    """The verification record of one check (`kind` is 'validate' or 'drift')."""
+def build_record(kind, result, thresholds, camera, handeye, inputs, training_views=()) -> dict:
+    """The verification record of one check (`kind` is 'validate' or 'drift'); `training_views` names the checked
+    views the calibration was solved from (allowed with --allow-training-views)."""
     record = {
         "format_version": RECORD_FORMAT_VERSION,
         "kind": kind,
@@ -63,6 +69,7 @@ def build_record(kind, result, thresholds, camera, handeye, inputs) -> dict:
             "handeye": {"path": str(Path(handeye.path).resolve()), "sha256": handeye.sha256},
         },
         "inputs_sha256": inputs,
+        "training_views": list(training_views),
         "thresholds": thresholds.as_record(),
         "results": {
             "views": len(result.views),
@@ -90,7 +97,7 @@ def write_record(record: dict, record_path) -> Path:
     """Write the record atomically and append it to the log beside it (the log is only ever appended to)."""
     record_path = Path(record_path)
     atomic_write_text(record_path, dump_yaml(record))
-    log_path = record_path.with_name(LOG_NAME)
+    log_path = log_path_for(record_path)
     with open(log_path, "a", encoding="utf-8") as log:
         log.write(json.dumps(record, sort_keys=True) + "\n")
         log.flush()

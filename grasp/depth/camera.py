@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from calib.camera_file import read_camera_file
+from calib.camera_plausibility import check_camera_model
 from calib.errors import InputError
 from calib.files import load_mapping
 
@@ -46,22 +47,16 @@ class Intrinsics:
 
 
 def _checked(fx, fy, cx, cy, width, height, path) -> Intrinsics:
-    """Intrinsics from raw values (px), or an InputError naming what is wrong with them."""
+    """Intrinsics from raw values (px), or an InputError naming what is wrong with them (the camera model checked
+    as every camera file is, see calib.camera_plausibility)."""
     values = (fx, fy, cx, cy)
     if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values):
         raise InputError("wrong intrinsics: fx, fy, cx, cy must be finite numbers", path)
     if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in (width, height)):
         raise InputError("wrong intrinsics: the image width and height must be positive integers", path)
-    if fx <= 0 or fy <= 0:
-        raise InputError(f"wrong intrinsics: focal lengths must be positive (fx {fx}, fy {fy})", path)
-    if not (0 <= cx < width and 0 <= cy < height):
-        raise InputError(f"wrong intrinsics: principal point ({cx}, {cy}) lies outside the {width}x{height} "
-                         f"image", path)
-    fov_deg = math.degrees(2 * math.atan(width / (2 * fx)))
-    if not 10 <= fov_deg <= 150:
-        raise InputError(f"wrong intrinsics: horizontal field of view {fov_deg:.1f} deg is implausible for a depth "
-                         f"camera (fx {fx} px for {width} px)", path)
-    return Intrinsics(float(fx), float(fy), float(cx), float(cy), width, height)
+    intrinsics = Intrinsics(float(fx), float(fy), float(cx), float(cy), width, height)
+    check_camera_model(intrinsics.matrix(), None, (width, height), path)
+    return intrinsics
 
 
 def read_intrinsics(path) -> Intrinsics:
@@ -74,7 +69,7 @@ def read_intrinsics(path) -> Intrinsics:
         model = read_camera_file(path)
         K = model.camera_matrix
         width, height = model.image_size_px
-        return _checked(K[0, 0], K[1, 1], K[0, 2], K[1, 2], width, height, path)
+        return Intrinsics(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), width, height)
     if all(key in data for key in ("fx", "fy", "cx", "cy", "xres", "yres")):
         return _checked(data["fx"], data["fy"], data["cx"], data["cy"], data["xres"], data["yres"], path)
     raise InputError("wrong intrinsics: expected a camera.yaml (camera_matrix, image_width, image_height) or a "

@@ -13,8 +13,9 @@ import cv2
 import numpy as np
 
 from calib.errors import InputError
+from calib.file_names import regular_file_size
 from calib.files import atomic_write_bytes
-from calib.image_limits import check_encoded_image, check_image_size
+from calib.image_limits import check_image_size, read_image_file
 
 PNG_DEPTH_UNIT_M = 0.001  # a 16-bit depth PNG holds millimetres, as the RealSense SDK writes it
 
@@ -24,8 +25,7 @@ def read_exr(path, what: str = "EXR image") -> np.ndarray:
     import OpenEXR
 
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{what} not found", path)
+    regular_file_size(path, what)
     try:
         with OpenEXR.File(str(path)) as exr:
             channels = exr.channels()
@@ -38,8 +38,9 @@ def read_exr(path, what: str = "EXR image") -> np.ndarray:
     return np.asarray(pixels[0], dtype=np.float32)
 
 
-def write_exr(path, image: np.ndarray, half: bool = True) -> None:
-    """Write an H x W (channel 'R', as ClearGrasp's loader reads it) or H x W x 3 ('RGB') image, ZIP-compressed."""
+def exr_bytes(image: np.ndarray, half: bool = True) -> bytes:
+    """The OpenEXR file of an H x W (channel 'R', as ClearGrasp's loader reads it) or H x W x 3 ('RGB') image,
+    ZIP-compressed."""
     import OpenEXR
 
     array = np.ascontiguousarray(image, dtype=np.float16 if half else np.float32)
@@ -49,19 +50,18 @@ def write_exr(path, image: np.ndarray, half: bool = True) -> None:
         scratch = Path(tmp) / "image.exr"
         with OpenEXR.File(header, {name: array}) as exr:
             exr.write(str(scratch))
-        atomic_write_bytes(path, scratch.read_bytes())
+        return scratch.read_bytes()
+
+
+def write_exr(path, image: np.ndarray, half: bool = True) -> None:
+    """Write an image as OpenEXR (see exr_bytes) atomically."""
+    atomic_write_bytes(path, exr_bytes(image, half))
 
 
 def read_image(path, what: str, flags=cv2.IMREAD_UNCHANGED) -> np.ndarray:
-    """Read a PNG/JPEG with OpenCV; a missing or undecodable file is an InputError."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{what} not found", path)
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read {what}: {exc.strerror}", path) from None
-    check_encoded_image(data, path, what)
+    """Read a PNG/JPEG with OpenCV; a missing, unreadable, too large (calib.image_limits.read_image_file) or
+    undecodable file is an InputError."""
+    data = read_image_file(path, what)
     image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags) if data else None
     if image is None:
         raise InputError(f"cannot decode {what}", path)
@@ -88,8 +88,7 @@ def read_depth(path, png_unit_m: float = PNG_DEPTH_UNIT_M) -> np.ndarray:
     if suffix == ".exr":
         depth = read_exr(path, "depth image")
     elif suffix == ".npy":
-        if not path.is_file():
-            raise InputError("depth image not found", path)
+        regular_file_size(path, "depth image")
         depth = _read_depth_array(path)
     elif suffix == ".png":
         depth = read_image(path, "depth image")
@@ -140,18 +139,28 @@ def write_depth(path, depth_m: np.ndarray) -> None:
         raise InputError("output depth must be .exr, .npy or .png", path)
 
 
-def write_png(path, image: np.ndarray) -> None:
-    """Write a PNG (uint8 or uint16; 3-channel images are RGB) atomically."""
+def rgb_png_bytes(image: np.ndarray) -> bytes:
+    """The PNG file of a uint8 or uint16 image (3-channel images are RGB)."""
     array = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
     ok, data = cv2.imencode(".png", array)
     if not ok:
-        raise InputError("cannot encode PNG", path)
-    atomic_write_bytes(path, data.tobytes())
+        raise InputError(f"cannot encode a {image.shape} {image.dtype} image as PNG")
+    return data.tobytes()
+
+
+def write_png(path, image: np.ndarray) -> None:
+    """Write a PNG (uint8 or uint16; 3-channel images are RGB) atomically."""
+    atomic_write_bytes(path, rgb_png_bytes(image))
+
+
+def jpeg_bytes(rgb: np.ndarray, quality: int = 95) -> bytes:
+    """The JPEG file of an RGB uint8 image."""
+    ok, data = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if not ok:
+        raise InputError(f"cannot encode a {rgb.shape} {rgb.dtype} image as JPEG")
+    return data.tobytes()
 
 
 def write_jpeg(path, rgb: np.ndarray, quality: int = 95) -> None:
     """Write an RGB uint8 image as JPEG atomically."""
-    ok, data = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
-    if not ok:
-        raise InputError("cannot encode JPEG", path)
-    atomic_write_bytes(path, data.tobytes())
+    atomic_write_bytes(path, jpeg_bytes(rgb, quality))

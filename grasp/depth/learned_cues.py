@@ -28,6 +28,12 @@ def default_model_available() -> bool:
     return DEFAULT_MODEL.is_file()
 
 
+def auto_cues_name() -> str:
+    """What `auto` cues are, in `grasp complete --cues`, `grasp pick --method` and `grasp locate-tubes`: learned
+    when the shipped model is present, else geometric."""
+    return "learned" if default_model_available() else "geometric"
+
+
 @dataclass
 class LearnedCues:
     """Cues from the learned network: model_path (.onnx), network width (px), mask threshold, onnxruntime threads,

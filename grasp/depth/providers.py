@@ -6,7 +6,7 @@ from __future__ import annotations
 from calib.errors import InputError
 from grasp.depth.cues import CuesProvider, GeometricCues, OracleCues
 from grasp.depth.fdc import FdcOptions
-from grasp.depth.learned_cues import LearnedCues, default_model_available
+from grasp.depth.learned_cues import LearnedCues, auto_cues_name
 
 CUE_NAMES = ("auto", "learned", "geometric", "oracle")
 
@@ -14,7 +14,7 @@ CUE_NAMES = ("auto", "learned", "geometric", "oracle")
 def cues_provider(name: str = "auto", fdc: FdcOptions | None = None, model_path=None) -> CuesProvider:
     """The provider called `name` (see the module docstring); model_path overrides the shipped model."""
     if name == "auto":
-        name = "learned" if model_path is not None or default_model_available() else "geometric"
+        name = "learned" if model_path is not None else auto_cues_name()
     if name == "learned":
         return LearnedCues(model_path) if model_path is not None else LearnedCues()
     if name == "geometric":

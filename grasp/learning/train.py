@@ -24,7 +24,25 @@ from grasp.learning.data import FrameStore, augmented_crop, full_frame
 from grasp.learning.from_onnx import cuenet_from_onnx
 from grasp.learning.model import CueNet, parameter_count
 
-CHECKPOINT = "checkpoint.pt"
+CHECKPOINT, BEST, RECORD = "checkpoint.pt", "best.pt", "record.json"  # in the training folder beside the model
+
+
+def training_folder(out_path) -> Path:
+    """The folder of a run's checkpoints, best weights and record: MODEL.training beside the model."""
+    return Path(out_path).with_suffix(".training")
+
+
+def _scratch_path(model_path: Path) -> Path:
+    """Where the ONNX export is written before it is moved to model_path: MODEL.onnx.partial beside it."""
+    return model_path.with_name(model_path.name + ".partial")
+
+
+def written_files(out_path) -> dict:
+    """Every file a run for out_path writes besides the model, by what it is (checked before it starts)."""
+    folder = training_folder(out_path)
+    return {"the export's scratch file beside --out": _scratch_path(Path(out_path)),
+            "the checkpoint beside --out": folder / CHECKPOINT, "the best weights beside --out": folder / BEST,
+            "the training record beside --out": folder / RECORD}
 
 
 @dataclass(frozen=True)
@@ -95,7 +113,7 @@ def export_onnx(model: CueNet, path: Path, size_px=(320, 256)) -> None:
     """Write the model as ONNX (opset 17, dynamic height and width), atomically."""
     model.eval()
     example = torch.zeros(1, INPUT_CHANNELS, size_px[1], size_px[0])
-    scratch = path.with_name(path.name + ".partial")
+    scratch = _scratch_path(path)
     torch.onnx.export(model, example, str(scratch), input_names=["input"], output_names=["cues"], opset_version=17,
                       dynamic_axes={"input": {0: "n", 2: "h", 3: "w"}, "cues": {0: "n", 2: "h", 3: "w"}},
                       dynamo=False)
@@ -126,7 +144,7 @@ def train(data_folders, out_path, options: TrainingOptions = TrainingOptions(), 
     model) starts from that model instead of from scratch. Returns the training record (options, per-epoch losses, best validation
     metrics)."""
     out_path = Path(out_path)
-    work = out_path.with_suffix(".training")
+    work = training_folder(out_path)
     work.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(options.threads)
     torch.manual_seed(options.seed)
@@ -147,7 +165,7 @@ def train(data_folders, out_path, options: TrainingOptions = TrainingOptions(), 
         schedule.load_state_dict(state["schedule"])
         record, start_epoch = state["record"], state["epoch"] + 1
         rng.bit_generator.state = state["rng"]
-    best_state = torch.load(work / "best.pt", weights_only=False) if resume and (work / "best.pt").is_file() else None
+    best_state = torch.load(work / BEST, weights_only=False) if resume and (work / BEST).is_file() else None
     for epoch in range(start_epoch, options.epochs):
         store.refresh()
         if not store.train or not store.validation:
@@ -173,14 +191,14 @@ def train(data_folders, out_path, options: TrainingOptions = TrainingOptions(), 
         if record["best"] is None or validation["total"] < record["best"]["validation"]["total"]:
             record["best"] = entry
             best_state = {"model": model.state_dict(), "epoch": epoch}
-            torch.save(best_state, work / "best.pt")
+            torch.save(best_state, work / BEST)
         torch.save({"model": model.state_dict(), "optimiser": optimiser.state_dict(),
                     "schedule": schedule.state_dict(), "epoch": epoch, "record": record,
                     "rng": rng.bit_generator.state}, checkpoint_path)
-        atomic_write_text(work / "record.json", json.dumps(record, indent=2))
+        atomic_write_text(work / RECORD, json.dumps(record, indent=2))
     if best_state is not None:
         model.load_state_dict(best_state["model"])
     export_onnx(model, out_path)
     record["finished_at"] = utc_now_iso()
-    atomic_write_text(work / "record.json", json.dumps(record, indent=2))
+    atomic_write_text(work / RECORD, json.dumps(record, indent=2))
     return record

@@ -12,11 +12,14 @@ Scene YAML (all keys optional except where noted; metres and radians, UR control
       - {name: post, kind: box, center_m: [x, y, z], size_m: [x, y, z], rotvec_rad: [rx, ry, rz]}
       - {name: bottle, kind: cylinder, center_m: [x, y, z], radius_m: 0.03, length_m: 0.2}
       - {name: ball, kind: sphere, center_m: [x, y, z], radius_m: 0.05}
+
+Every number is checked against its range in calib.limits (centres within +-5 m, sizes, radii and lengths
+0.0001..5 m, clearance 0..0.5 m, rotation vectors +-2 pi rad); a value that fits in millimetres is named as such.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property, lru_cache
 
 import numpy as np
@@ -24,6 +27,7 @@ from scipy.spatial.transform import Rotation
 
 from calib.errors import InputError
 from calib.files import load_mapping
+from calib.limits import CLEARANCE_M, ROTATION_RAD, SCENE_COORDINATE_M, SCENE_SIZE_M, Range
 from calib.transforms import make_transform
 from grasp.kinematics.dh import NOMINAL_MODELS
 from grasp.motion.robot_geometry import GripperModel
@@ -117,7 +121,7 @@ def load_scene(path) -> Scene:
     robot = data.get("robot", "ur5")
     if robot not in NOMINAL_MODELS:
         raise InputError(f"robot must be one of {', '.join(sorted(NOMINAL_MODELS))}, got {robot!r}", path)
-    clearance = reader.positive(data.get("clearance_m", DEFAULT_CLEARANCE_M), "clearance_m", allow_zero=True)
+    clearance = reader.number(data.get("clearance_m", DEFAULT_CLEARANCE_M), "clearance_m", CLEARANCE_M)
     gripper = reader.gripper(data.get("gripper", {}))
     table = reader.box("table", data["table"]) if data.get("table") is not None else None
     rack = reader.box("rack", data["rack"]) if data.get("rack") is not None else None
@@ -149,24 +153,19 @@ class _Reader:
             self.fail(f"{key} must be a list")
         return value
 
-    def number(self, value, key) -> float:
-        """value as a finite float."""
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-            self.fail(f"{key} must be a finite number, got {value!r}")
-        return float(value)
+    def number(self, value, key, allowed: Range = SCENE_COORDINATE_M) -> float:
+        """value as a float within `allowed` (a coordinate in the base frame, m, by default)."""
+        return allowed.check(value, key, self.path)
 
     def positive(self, value, key, allow_zero=False) -> float:
-        """value as a positive (or non-negative) float."""
-        number = self.number(value, key)
-        if number < 0 or (number == 0 and not allow_zero):
-            self.fail(f"{key} must be {'non-negative' if allow_zero else 'positive'}, got {number}")
-        return number
+        """value as a size, radius or length (m) within SCENE_SIZE_M (from 0 with allow_zero)."""
+        return self.number(value, key, replace(SCENE_SIZE_M, low=0) if allow_zero else SCENE_SIZE_M)
 
-    def vector(self, value, key, size) -> np.ndarray:
-        """value as an array of `size` finite floats."""
+    def vector(self, value, key, size, allowed: Range = SCENE_COORDINATE_M) -> np.ndarray:
+        """value as an array of `size` floats, each within `allowed`."""
         if not isinstance(value, list) or len(value) != size:
             self.fail(f"{key} must be a list of {size} numbers")
-        return np.array([self.number(v, key) for v in value])
+        return np.array([self.number(v, key, allowed) for v in value])
 
     def entry(self, mapping, key, where):
         """mapping[key], which must be present."""
@@ -176,15 +175,13 @@ class _Reader:
 
     def rotation(self, mapping, where) -> np.ndarray:
         """The 3x3 rotation of an optional rotvec_rad entry (identity when absent)."""
-        return Rotation.from_rotvec(self.vector(mapping.get("rotvec_rad", [0, 0, 0]), f"{where}.rotvec_rad",
-                                                3)).as_matrix()
+        return Rotation.from_rotvec(self.vector(mapping.get("rotvec_rad", [0, 0, 0]), f"{where}.rotvec_rad", 3,
+                                                ROTATION_RAD)).as_matrix()
 
     def box(self, name, value) -> Shape:
         """A box from center_m, size_m and rotvec_rad."""
         value = self.mapping(value, name)
-        size = self.vector(self.entry(value, "size_m", name), f"{name}.size_m", 3)
-        if np.any(size <= 0):
-            self.fail(f"{name}.size_m must be positive")
+        size = self.vector(self.entry(value, "size_m", name), f"{name}.size_m", 3, SCENE_SIZE_M)
         return box_at(name, self.vector(self.entry(value, "center_m", name), f"{name}.center_m", 3), size,
                       self.rotation(value, name))
 
@@ -208,10 +205,10 @@ class _Reader:
         """The gripper sizes, each defaulting to GripperModel()."""
         value = self.mapping(value, "gripper")
         defaults = GripperModel()
-        body = self.vector(value.get("body_size_m", list(defaults.body_size_m)), "gripper.body_size_m", 3)
-        finger = self.vector(value.get("finger_size_m", list(defaults.finger_size_m)), "gripper.finger_size_m", 3)
-        if np.any(body <= 0) or np.any(finger <= 0):
-            self.fail("gripper sizes must be positive")
+        body = self.vector(value.get("body_size_m", list(defaults.body_size_m)), "gripper.body_size_m", 3,
+                           SCENE_SIZE_M)
+        finger = self.vector(value.get("finger_size_m", list(defaults.finger_size_m)), "gripper.finger_size_m", 3,
+                             SCENE_SIZE_M)
         return GripperModel(tuple(body), tuple(finger),
                             self.positive(value.get("opening_m", defaults.opening_m), "gripper.opening_m"),
                             self.positive(value.get("grasp_depth_m", defaults.grasp_depth_m), "gripper.grasp_depth_m",

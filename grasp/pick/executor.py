@@ -58,7 +58,7 @@ class PickRequest:
     handeye: Path
     tube: str = "nearest"
     place: tuple | None = None
-    method: str = "geometric"
+    method: str = "auto"
     dry_run: bool = False
     log_path: Path = Path("out/pick/picks.jsonl")
     png_dir: Path | None = Path("out/pick")
@@ -112,12 +112,17 @@ def check_gate(request: PickRequest):
 
 
 def open_session(request: PickRequest) -> PickSession:
-    """Check the gate, then connect the robot, the gripper and the camera (PickFailed(device) when one is absent)."""
+    """Read the layout file (when given) and check the slot asked for against it, check the gate, then connect the
+    robot, the gripper and the camera (PickFailed(device) when one is absent). Bad input is refused before the
+    gate and before connecting to anything."""
     kind, host = parse_spec(request.camera)
     if request.method == "oracle" and kind != "sim":
         raise InputError("--method oracle exists only in the simulated cell (--camera sim:HOST)")
     if request.layout is None and kind != "sim":
         raise InputError("--layout is needed outside the simulated cell (it names the racks and slots)")
+    layout = read_layout(request.layout) if request.layout else None
+    if layout is not None and request.place is not None:
+        layout.destination.check_slot(*request.place)
     method = completion_method(request.method)
     chain = check_gate(request)
     intrinsics = read_intrinsics(request.intrinsics)
@@ -137,7 +142,8 @@ def open_session(request: PickRequest) -> PickSession:
             from sim.cell.world_client import WorldClient
 
             world = WorldClient(host)
-        layout = read_layout(request.layout) if request.layout else layout_from_world(world.world())
+        if layout is None:
+            layout = layout_from_world(world.world())
     except (RobotError, GripperError, OSError, ValueError) as exc:
         for part in opened:
             part.close()

@@ -10,6 +10,9 @@ Layout YAML (metres, base frame; `T_base_rack` places the centre of the rack's t
 Optional per rack: `hole_radius_m` (round holes) or `hole_side_m` (square ones; half of it is taken), and
 `tube_radius_range_m: [min, max]`, the outer radii of the tubes it holds: the tube finder searches the source
 rack's holes with them (grasp.tubes.rack.RackDescription's defaults otherwise).
+
+Every number is checked against its range in calib.limits (pitch 0.005..0.2 m, 1..100 rows and columns, radii
+0.0005..0.1 m, sizes and depth 0.001..2 m, T_base_rack a rigid transform within 2 m of the base).
 """
 
 from __future__ import annotations
@@ -20,8 +23,9 @@ import numpy as np
 
 from calib.errors import InputError
 from calib.files import load_mapping
+from calib.limits import POSITION_M, RACK_SIZE_M
 from grasp.motion.shapes import Shape, box_at
-from grasp.tubes.rack import RackDescription
+from grasp.tubes.rack import RackDescription, rack_fields
 
 RACK_ROLES = ("source", "destination")
 
@@ -64,10 +68,14 @@ class RackLayout:
         centre = self.T_base_rack @ np.array([0.0, 0.0, -self.size_m[2] / 2, 1.0])
         return box_at(self.name, centre[:3], self.size_m, self.T_base_rack[:3, :3])
 
-    def slot_top(self, row: int, col: int) -> np.ndarray:
-        """The centre of the opening of hole (row, col) in the base frame (m)."""
+    def check_slot(self, row: int, col: int) -> None:
+        """InputError unless (row, col) is a hole of this rack."""
         if not (0 <= row < self.rows and 0 <= col < self.cols):
             raise InputError(f"slot {row},{col} is outside the {self.rows} x {self.cols} {self.name} rack")
+
+    def slot_top(self, row: int, col: int) -> np.ndarray:
+        """The centre of the opening of hole (row, col) in the base frame (m)."""
+        self.check_slot(row, col)
         local = np.array([(col - (self.cols - 1) / 2) * self.pitch_m, (row - (self.rows - 1) / 2) * self.pitch_m,
                           0.0, 1.0])
         return (self.T_base_rack @ local)[:3]
@@ -82,35 +90,54 @@ class CellLayout:
 
 
 def parse_slot(text: str) -> tuple[int, int]:
-    """'ROW,COL' (0-based) -> (row, col); InputError names --place."""
+    """'ROW,COL' (0-based, neither negative) -> (row, col); InputError names --place."""
     try:
         row, col = (int(v) for v in str(text).split(","))
     except ValueError:
         raise InputError(f"--place must be ROW,COL of the destination rack (0-based), got {text!r}") from None
+    if row < 0 or col < 0:
+        raise InputError(f"argument --place: rows and columns count from 0 (the first slot is 0,0), got {text!r}")
     return row, col
 
 
-def _rack(name: str, entry: dict, where) -> RackLayout:
-    """One rack from a mapping with T_base_rack, size_m, depth_m, rows, cols, pitch_m."""
+RACK_KEYS = "T_base_rack, size_m, depth_m, rows, cols, pitch_m"
+
+
+def _rack_numbers(entry: dict, key: str, shape: tuple, form: str, name: str, where) -> np.ndarray:
+    """entry[key] as finite float64 numbers of `shape`; one-line InputError naming the rack, the key and the form
+    expected (`form`) when it is missing or anything else (no Python object or exception dump)."""
+    if key not in entry:
+        raise InputError(f"rack {name!r} lacks {key} ({form}; a rack needs {RACK_KEYS})", where)
     try:
-        T = np.asarray(entry["T_base_rack"], dtype=np.float64)
-        size = np.asarray(entry["size_m"], dtype=np.float64)
-        hole = entry.get("hole_radius_m", entry["hole_side_m"] / 2 if "hole_side_m" in entry else None)
-        radii = entry.get("tube_radius_range_m")
-        rack = RackLayout(name, T, size, float(entry["depth_m"]), int(entry["rows"]), int(entry["cols"]),
-                          float(entry["pitch_m"]), None if hole is None else float(hole),
-                          None if radii is None else (float(radii[0]), float(radii[1])))
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
-        raise InputError(f"rack {name!r} needs T_base_rack (4x4), size_m (3), depth_m, rows, cols, pitch_m "
-                         f"({exc.__class__.__name__}: {exc})", where) from None
-    if T.shape != (4, 4) or size.shape != (3,) or not np.all(np.isfinite(T)) or np.any(size <= 0):
-        raise InputError(f"rack {name!r}: T_base_rack must be 4x4 and size_m 3 positive numbers", where)
-    hole_ok = rack.hole_radius_m is None or 0 < rack.hole_radius_m < rack.pitch_m / 2
-    radii_ok = rack.tube_radius_range_m is None or 0 < rack.tube_radius_range_m[0] < rack.tube_radius_range_m[1]
-    if not (hole_ok and radii_ok):
-        raise InputError(f"rack {name!r}: the hole radius must lie between 0 and half the pitch and the tube radius "
-                         f"range must be 0 < min < max", where)
-    return rack
+        values = np.asarray(entry[key], dtype=np.float64)
+    except (TypeError, ValueError):
+        values = None
+    if values is None or values.shape != shape or not np.all(np.isfinite(values)):
+        raise InputError(f"rack {name!r}: {key} must be {form}", where)
+    return values
+
+
+def _rack(name: str, entry: dict, where) -> RackLayout:
+    """One rack from a mapping with T_base_rack, size_m, depth_m, rows, cols, pitch_m: the grid fields as
+    grasp.tubes.rack.rack_fields checks them, the pose a rigid transform within reach (calib.limits.POSITION_M),
+    the box sides and the hole depth within RACK_SIZE_M."""
+    if not isinstance(entry, dict):
+        raise InputError(f"rack {name!r} must be a mapping ({RACK_KEYS}), got {type(entry).__name__}", where)
+    prefix = f"rack {name!r} "
+    fields = rack_fields(entry, where, prefix)
+    T = _rack_numbers(entry, "T_base_rack", (4, 4), "a 4x4 matrix: 4 rows of 4 finite numbers", name, where)
+    size = _rack_numbers(entry, "size_m", (3,), "[x, y, z]: 3 finite numbers in metres", name, where)
+    R = T[:3, :3]
+    if not (np.allclose(R @ R.T, np.eye(3), atol=1e-3) and np.linalg.det(R) > 0 and np.allclose(T[3], [0, 0, 0, 1])):
+        raise InputError(f"rack {name!r}: T_base_rack is not a rigid transform (a rotation to 1e-3, last row "
+                         f"0 0 0 1)", where)
+    for axis, value in zip("xyz", T[:3, 3]):
+        POSITION_M.check(float(value), f"{prefix}T_base_rack translation {axis}", where)
+    for value in size:
+        RACK_SIZE_M.check(float(value), f"{prefix}size_m", where)
+    depth = RACK_SIZE_M.check(entry.get("depth_m"), f"{prefix}depth_m", where)
+    return RackLayout(name, T, size, depth, fields["rows"], fields["cols"], fields["pitch_m"],
+                      fields.get("hole_radius_m"), fields.get("tube_radius_range_m"))
 
 
 def layout_from_mapping(racks: dict, where=None) -> CellLayout:

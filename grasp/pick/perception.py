@@ -18,6 +18,7 @@ from grasp.depth.camera import Intrinsics
 from grasp.depth.cues import GeometricCues, OracleCues
 from grasp.depth.evaluate import Method
 from grasp.depth.frames import GroundTruth, RgbdFrame
+from grasp.depth.learned_cues import auto_cues_name
 from grasp.depth.method_names import PICK_METHODS  # noqa: F401 - the names, kept light for the command line
 from grasp.depth.pipeline import CompletionOptions
 from grasp.pick.errors import PickFailed
@@ -39,7 +40,10 @@ def learned_cues():
 
 
 def completion_method(name: str, options: CompletionOptions = CompletionOptions()) -> Method:
-    """The completion of a method name (one of PICK_METHODS)."""
+    """The completion of a method name (one of PICK_METHODS, or auto: learned when the shipped cue model is
+    present, else geometric, as `grasp complete` chooses its cues)."""
+    if name == "auto":
+        name = auto_cues_name()
     if name == "raw":
         return Method("raw", "raw sensor depth", None, None)
     if name == "fdc":
@@ -50,7 +54,7 @@ def completion_method(name: str, options: CompletionOptions = CompletionOptions(
         return Method("oracle", "FDC + oracle cues", OracleCues(), options)
     if name == "learned":
         return Method("learned", "FDC + learned cues", learned_cues(), options)
-    raise InputError(f"--method must be one of {', '.join(PICK_METHODS)}, got {name!r}")
+    raise InputError(f"--method must be auto or one of {', '.join(PICK_METHODS)}, got {name!r}")
 
 
 @dataclass(frozen=True)

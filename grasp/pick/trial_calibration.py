@@ -21,6 +21,7 @@ from sim.handeye_cell import draw_cell_views, render_cell_views
 
 SAMPLE_INTRINSICS = Path(__file__).resolve().parents[2] / "data" / "sample_boards" / "intrinsics"
 HANDEYE_VIEWS = 12
+CAMERA_FILE, HANDEYE_FILE = "camera.yaml", "handeye.yaml"  # in a cell's folder
 CHECK_VIEWS = 6
 
 
@@ -29,13 +30,13 @@ def calibrate_for_mount(T_ee_cam_true, camera_yaml, out_dir, seed: int) -> tuple
     returns (camera.yaml, handeye.yaml, its errors against the truth: translation m, rotation rad, verdict)."""
     out_dir = Path(out_dir)
     rng = np.random.default_rng([seed, 4])
-    camera = out_dir / "camera.yaml"
+    camera = out_dir / CAMERA_FILE
     out_dir.mkdir(parents=True, exist_ok=True)
     shutil.copy(camera_yaml, camera)
     render_cell_views(draw_cell_views(HANDEYE_VIEWS, rng, T_ee_cam=T_ee_cam_true), out_dir / "handeye", rng)
     run = calibrate_handeye(out_dir / "handeye" / "poses.yaml", camera, load_board(DEFAULT_BOARD_FILE),
                             images=out_dir / "handeye" / "images")
-    handeye, _ = write_handeye_outputs(run, out_dir / "handeye.yaml", camera)
+    handeye, _ = write_handeye_outputs(run, out_dir / HANDEYE_FILE, camera)
     check = out_dir / "check"
     render_cell_views(draw_cell_views(CHECK_VIEWS, rng, T_ee_cam=T_ee_cam_true, name_prefix="check"), check, rng)
     verification = run_verification("validate", camera, handeye, check / "poses.yaml", check / "images")

@@ -22,6 +22,7 @@ The world's truth decides:
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,11 +32,13 @@ from grasp.motion.robot_geometry import GripperModel
 from grasp.pick.executor import PickRequest, open_session, pick_once
 from grasp.pick.perception import PICK_METHODS, completion_method
 from grasp.pick.record import append_record, read_records
-from grasp.pick.trial_calibration import calibrate_for_mount
+from grasp.pick.trial_calibration import CAMERA_FILE, HANDEYE_FILE, calibrate_for_mount
 
 FAILURE_CLASSES = ("not_detected", "detection_off", "collision", "knocked_over", "slipped", "fault", "unreachable",
                    "other")
 MAX_STANDING_TILT_RAD = 0.2
+OUTCOMES_LOG, PICK_LOG = "outcomes.jsonl", "trials.jsonl"  # in --out: one line per pick outcome, per pick record
+CELL_FOLDER_PREFIX = "seed_"  # in --out: a folder per cell with its calibration
 # The trials' emulated controller runs its clock and RTDE threads SCHED_FIFO at this priority where permitted (a
 # real controller's are real-time): a second lane or the path tracer on the same cores otherwise starve it.
 EMULATOR_RT_PRIORITY = 20
@@ -175,6 +178,24 @@ def done_picks(path, views: str = "1") -> set[tuple[int, str]]:
     return {(entry["seed"], entry["method"]) for entry in read_records(path) if entry.get("views", "1") == views}
 
 
+def cell_folder(out_dir, seed: int) -> Path:
+    """The folder of the calibration of the cell of `seed`: OUT/seed_SEED."""
+    return Path(out_dir) / f"{CELL_FOLDER_PREFIX}{seed}"
+
+
+def written_files(out_dir, seed: int, count: int) -> dict:
+    """The files a run of the cells seed..seed+count-1 writes that could be an input, by what they are, for the check
+    before it starts: the two logs, and camera.yaml and handeye.yaml of each of those cells whose folder is already
+    in out_dir (an input is a file that exists)."""
+    out_dir = Path(out_dir)
+    files = {f"{name} in --out": out_dir / name for name in (OUTCOMES_LOG, PICK_LOG)}
+    for folder in out_dir.glob(f"{CELL_FOLDER_PREFIX}*"):
+        cell_seed = folder.name.removeprefix(CELL_FOLDER_PREFIX)
+        if re.fullmatch(r"0|[1-9][0-9]*", cell_seed) and seed <= int(cell_seed) < seed + count:
+            files.update({f"{name} of cell {cell_seed}": folder / name for name in (CAMERA_FILE, HANDEYE_FILE)})
+    return files
+
+
 def run_trials(host: str, count: int, seed: int, methods: list[str], camera_yaml, out_dir,
                on_pick=None, resume: bool = False, views: str = "1") -> list[dict]:
     """Run `count` trials of every method in one simulated cell on `host`, each pick fusing its target from
@@ -187,7 +208,7 @@ def run_trials(host: str, count: int, seed: int, methods: list[str], camera_yaml
     from sim.ur_emulator.faults import FaultClient
 
     out_dir = Path(out_dir)
-    outcomes_log = out_dir / "outcomes.jsonl"
+    outcomes_log = out_dir / OUTCOMES_LOG
     plan = pending_picks(count, seed, methods, done_picks(outcomes_log, views) if resume else set())
     results = {name: MethodResult(name) for name in methods}
     if plan:
@@ -197,14 +218,14 @@ def run_trials(host: str, count: int, seed: int, methods: list[str], camera_yaml
             for trial, trial_seed, names in plan:
                 world.reset(trial_seed)
                 mount = np.asarray(world.world()["T_ee_cam_true"])
-                camera, handeye, _ = calibrate_for_mount(mount, camera_yaml, out_dir / f"seed_{trial_seed}",
+                camera, handeye, _ = calibrate_for_mount(mount, camera_yaml, cell_folder(out_dir, trial_seed),
                                                          trial_seed)
                 for name in names:
                     world.reset(trial_seed)
                     with FaultClient(cell.host) as faults:
                         faults.inject("clear")
                     request = PickRequest(host, host, f"sim:{host}", camera, handeye, method=name,
-                                          log_path=out_dir / "trials.jsonl", png_dir=out_dir / "png" / name,
+                                          log_path=out_dir / PICK_LOG, png_dir=out_dir / "png" / name,
                                           place=(0, 0), connect_timeout_s=30.0,
                                           photoreal_spp=LEARNED_SPP if name == "learned" else 0, views=views)
                     before, late_before = world.tubes(), world.physics()["late_cycles"]

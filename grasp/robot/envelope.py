@@ -14,6 +14,7 @@ import numpy as np
 
 from calib.files import load_mapping
 from calib.errors import InputError
+from calib.limits import JOINT_RAD, MILLIMETRES, Range
 from grasp.robot.errors import EnvelopeViolation
 
 
@@ -107,8 +108,7 @@ class SafetyEnvelope:
 
 # What the arm and its client accept at all (UR5/UR5e joints +-360 deg at 180 deg/s; ur_rtde's range checks for
 # acceleration and TCP motion); an envelope file may only tighten these, never exceed them.
-HARDWARE_JOINT_LIMIT_RAD = 2 * np.pi
-HARDWARE_REACH_M = 1.0
+WORKSPACE_M = Range(-1.0, 1.0, "m", other_units=MILLIMETRES)  # the box within the arm's reach of the base
 HARDWARE_CAPS = {
     "max_joint_speed_rad_s": np.pi,
     "max_joint_acceleration_rad_s2": 40.0,
@@ -150,12 +150,12 @@ def load_envelope(path) -> SafetyEnvelope:
     limits, box, caps = _checked_values(envelope, path)
     if limits.shape != (6, 2) or np.any(limits[:, 0] >= limits[:, 1]):
         raise InputError("joint_limits_rad must be 6 [min, max] pairs with min < max", path)
-    if np.any(np.abs(limits) > HARDWARE_JOINT_LIMIT_RAD + 1e-9):
-        raise InputError(f"joint_limits_rad beyond the arm's +-{HARDWARE_JOINT_LIMIT_RAD:.4f} rad", path)
+    for value in limits.ravel():  # JOINT_RAD is the arm's +-2 pi; degrees are named as such
+        JOINT_RAD.check(float(value), "joint_limits_rad", path)
     if box.shape != (2, 3) or np.any(box[0] >= box[1]):
         raise InputError("workspace_min_m / workspace_max_m must be 3 values each with min < max", path)
-    if np.any(np.abs(box) > HARDWARE_REACH_M):
-        raise InputError(f"workspace box beyond the arm's reach (+-{HARDWARE_REACH_M:g} m)", path)
+    for value in box.ravel():
+        WORKSPACE_M.check(float(value), "workspace_min_m / workspace_max_m", path)
     for name, value in caps.items():
         if not 0 < value <= HARDWARE_CAPS[name]:
             raise InputError(f"{name} {value:g} is outside the hardware range (0, {HARDWARE_CAPS[name]:g}]", path)

@@ -23,6 +23,7 @@ import numpy as np
 
 from calib.errors import InputError
 from calib.files import load_mapping
+from calib.limits import RACK_HOLES, RACK_PITCH_M, TUBE_RADIUS_M, TUBE_TILT_DEG
 from grasp.tubes.cloud import SupportPlane, fit_plane
 
 RASTER_M = 0.001  # cell of the in-plane occupancy raster
@@ -48,21 +49,18 @@ class RackDescription:
     @classmethod
     def from_mapping(cls, data: dict, where: str = "rack description") -> "RackDescription":
         """A description from a mapping with pitch_m, rows, cols, hole_radius_m and optionally
-        tube_radius_range_m [min, max] and max_tilt_deg (the rack entry of a P-tubes.yaml qualifies)."""
-        try:
-            default = cls()
-            radius = data.get("tube_radius_range_m")
-            if radius is None:
-                top = min(float(data["hole_radius_m"]), default.tube_radius_m[1])
-                radius = (default.tube_radius_m[0], top + 0.001)
-            rack = cls(float(data["pitch_m"]), int(data["rows"]), int(data["cols"]), float(data["hole_radius_m"]),
-                       (float(radius[0]), float(radius[1])), float(data.get("max_tilt_deg", default.max_tilt_deg)))
-        except (KeyError, TypeError, ValueError, IndexError) as error:
-            raise InputError(f"{where}: needs pitch_m, rows, cols and hole_radius_m ({error})") from None
-        if not (rack.pitch_m > 0 and rack.rows >= 1 and rack.cols >= 1 and 0 < rack.hole_radius_m < rack.pitch_m / 2
-                and 0 < rack.tube_radius_m[0] < rack.tube_radius_m[1] and 0 <= rack.max_tilt_deg < 45):
-            raise InputError(f"{where}: implausible rack {rack}")
-        return rack
+        tube_radius_range_m [min, max] and max_tilt_deg (the rack entry of a P-tubes.yaml qualifies), each within
+        its range (see rack_fields)."""
+        missing = [key for key in ("pitch_m", "rows", "cols", "hole_radius_m") if not isinstance(data, dict)
+                   or key not in data]
+        if missing:
+            raise InputError(f"needs pitch_m, rows, cols and hole_radius_m (no {missing[0]})", where)
+        fields = rack_fields(data, where)
+        default = cls()
+        top = min(fields["hole_radius_m"], default.tube_radius_m[1])
+        return cls(fields["pitch_m"], fields["rows"], fields["cols"], fields["hole_radius_m"],
+                   fields.get("tube_radius_range_m", (default.tube_radius_m[0], top + 0.001)),
+                   fields.get("max_tilt_deg", default.max_tilt_deg))
 
     def hole_grid(self) -> np.ndarray:
         """The hole centres in the rack frame's x-y plane (m), row by row: (rows * cols) x 2."""
@@ -73,6 +71,38 @@ class RackDescription:
     def solid_area_m2(self) -> float:
         """Area of the top between the holes (m^2), margins left out."""
         return self.rows * self.cols * (self.pitch_m ** 2 - np.pi * self.hole_radius_m ** 2)
+
+
+def rack_fields(data, where, prefix: str = "") -> dict:
+    """The rack fields of a mapping: pitch_m, rows, cols and those of hole_radius_m (or hole_side_m, halved),
+    tube_radius_range_m [min, max] and max_tilt_deg that are present, each a number within its range of
+    calib.limits (a pitch of 20 is named as millimetres), the hole narrower than half the pitch and the tube radius
+    range min < max. InputError naming `where` and the field (`prefix` + its key) otherwise."""
+    missing = [key for key in ("pitch_m", "rows", "cols") if not isinstance(data, dict) or key not in data]
+    if missing:
+        raise InputError(f"{prefix.strip() or 'the rack'} needs pitch_m, rows and cols (no {missing[0]})", where)
+    fields = {"pitch_m": RACK_PITCH_M.check(data["pitch_m"], f"{prefix}pitch_m", where),
+              "rows": RACK_HOLES.check(data["rows"], f"{prefix}rows", where),
+              "cols": RACK_HOLES.check(data["cols"], f"{prefix}cols", where)}
+    if "hole_radius_m" in data:
+        fields["hole_radius_m"] = TUBE_RADIUS_M.check(data["hole_radius_m"], f"{prefix}hole_radius_m", where)
+    elif "hole_side_m" in data:
+        fields["hole_radius_m"] = TUBE_RADIUS_M.check(data["hole_side_m"], f"{prefix}hole_side_m", where) / 2
+    if "tube_radius_range_m" in data:
+        radii = data["tube_radius_range_m"]
+        if not isinstance(radii, (list, tuple)) or len(radii) != 2:
+            raise InputError(f"{prefix}tube_radius_range_m must be [min, max] in metres, got {radii!r}", where)
+        fields["tube_radius_range_m"] = tuple(TUBE_RADIUS_M.check(r, f"{prefix}tube_radius_range_m", where)
+                                              for r in radii)
+    if "max_tilt_deg" in data:
+        fields["max_tilt_deg"] = TUBE_TILT_DEG.check(data["max_tilt_deg"], f"{prefix}max_tilt_deg", where)
+    if fields.get("hole_radius_m", 0) >= fields["pitch_m"] / 2:
+        raise InputError(f"implausible rack: {prefix}hole_radius_m {fields['hole_radius_m']:g} m must be below half "
+                         f"the pitch ({fields['pitch_m'] / 2:g} m)", where)
+    low, high = fields.get("tube_radius_range_m", (0, 1))
+    if low >= high:
+        raise InputError(f"implausible rack: {prefix}tube_radius_range_m must be [min, max] with min < max", where)
+    return fields
 
 
 def read_rack_description(path) -> RackDescription:

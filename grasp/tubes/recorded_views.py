@@ -31,6 +31,7 @@ import numpy as np
 
 from calib.camera_file import read_camera_file
 from calib.errors import InputError
+from calib.file_names import not_a_file
 from calib.files import atomic_write_bytes, atomic_write_text, dump_yaml, load_mapping, utc_now_iso
 from calib.frame_sources.export import depth_png_bytes, png_bytes
 from calib.handeye.handeye_file import read_handeye_file
@@ -39,7 +40,6 @@ from grasp.depth.camera import Intrinsics, read_intrinsics
 from grasp.depth.checks import check_same_size
 from grasp.depth.frames import RgbdFrame
 from grasp.depth.images import read_depth, read_rgb
-from grasp.depth.learned_cues import default_model_available
 from grasp.kinematics import NOMINAL_MODELS, URKinematics
 from grasp.tubes.locate import HoleResult, locate_tubes, view_cues
 from grasp.tubes.multiview import View
@@ -206,26 +206,22 @@ class LocatedTubes:
         return {"method": self.method, "views": list(self.views), "holes": [h.as_dict() for h in self.holes]}
 
 
-def default_method_name() -> str:
-    """learned when the shipped cue model is present, else geometric."""
-    return "learned" if default_model_available() else "geometric"
-
-
 def locate_in_recorded_views(frames_dir, intrinsics_path, handeye_path, layout_path=None,
                              method_name: str | None = None) -> LocatedTubes:
     """Every hole of the layout's source rack from the recorded views of frames_dir: each view's cues by the
-    completion method (learned or geometric; None: default_method_name()), then grasp.tubes.locate.locate_tubes.
+    completion method (learned or geometric; None: auto, see grasp.pick.perception.completion_method), then
+    grasp.tubes.locate.locate_tubes.
     layout_path None: DIR/layout.yaml. Every input is read and checked before the first view is completed."""
     from grasp.pick.layout import read_layout  # grasp.pick loads the executor (seconds): only when locating
     from grasp.pick.perception import completion_method
 
     if layout_path is None:
         layout_path = Path(frames_dir) / LAYOUT_FILE
-        if not layout_path.is_file():
+        if not_a_file(layout_path) == "not found":
             raise InputError("no cell layout: give --layout LAYOUT.yaml or put layout.yaml beside frames.yaml",
                              layout_path)
     layout = read_layout(layout_path)
     pairs = read_views(frames_dir, intrinsics_path, handeye_path)
-    method = completion_method(method_name or default_method_name())
+    method = completion_method(method_name or "auto")
     cues = [view_cues(method, view, frame) for view, frame in pairs]
     return LocatedTubes(method.name, [view.name for view, _ in pairs], locate_tubes(cues, layout.source))
