@@ -840,7 +840,7 @@ def _run(parser_factory, argv) -> int:
             return 2
         except KeyboardInterrupt:
             print("interrupted", file=sys.stderr)
-            return 130
+            return interrupts.interrupted_exit_code(until_exit=argv is None)
 
 
 def main(argv=None) -> int:

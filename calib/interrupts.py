@@ -7,10 +7,11 @@
 - Inside `deferred` (calib.files.write_file_set: staging and renaming a set of files) it is held and raised when the
   block ends, so an interrupted commit still puts the whole set in place.
 - Every later SIGINT is swallowed, and after a console command SIGINT is ignored, so the cleanup run by the first
-  one (worker threads joined, worker processes terminated) and Python's own shutdown finish. A KeyboardInterrupt
-  raised in that cleanup would let the interpreter finalise while a worker thread is inside OpenCV; when that
-  thread takes the GIL back it is ended by pthread_exit, whose forced unwinding through OpenCV's catch(...) aborts
-  the process ("FATAL: exception not rethrown" or "terminate called without an active exception", exit 134).
+  one (worker threads joined, worker processes terminated) finishes. A KeyboardInterrupt raised in that cleanup
+  would let the interpreter finalise while a worker thread is inside OpenCV; when that thread takes the GIL back
+  it is ended by pthread_exit, whose forced unwinding through OpenCV's catch(...) aborts the process ("FATAL:
+  exception not rethrown" or "terminate called without an active exception", exit 134).
+- An interrupted console command then exits without Python's finalisation (`interrupted_exit_code`).
 - Worker processes ignore SIGINT (`ignore_in_worker`): the terminal sends Ctrl-C to the whole process group, and
   the parent, which writes the outputs, ends its workers itself.
 
@@ -22,7 +23,9 @@ takes effect when the call returns. A SIGINT before the command's code runs (the
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
+import sys
 import threading
 
 
@@ -65,11 +68,11 @@ def handled(until_exit: bool):
     atexit callbacks, or after it has reset its handlers, which would let the signal kill the process) changes
     nothing; otherwise the previous handler comes back. Nothing changes when SIGINT is ignored (a background job of
     a script) or outside the main thread."""
+    global _state
+    _state = _State()
     if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         yield
         return
-    global _state
-    _state = _State()
     previous = signal.signal(signal.SIGINT, _on_sigint)
     try:
         yield
@@ -99,13 +102,31 @@ def raising():
 @contextlib.contextmanager
 def deferred():
     """Hold a first SIGINT while the block runs (a commit of outputs); it is raised as KeyboardInterrupt when the
-    outermost deferred block ends. Usable as a decorator."""
+    outermost deferred block ends. Usable as a decorator. In another thread than the main one (where the handler
+    runs) it does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
     _state.holding += 1
     try:
         yield
     finally:
         _state.holding -= 1
     _raise_pending()
+
+
+def interrupted_exit_code(until_exit: bool) -> int:
+    """The exit code of an interrupted command, 130, once it has printed "interrupted". A console command
+    (until_exit) ends here, its output streams flushed, without Python's finalisation, which has nothing left to
+    write (the outputs are complete or absent) and after an interrupt has been seen to abort the process now and
+    then ("Fatal Python error: PyThreadState_Get: ... the GIL is released", runtime state finalizing, about one
+    run in a few hundred: native code calling Python without the GIL while the interpreter shuts down)."""
+    if until_exit:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(OSError, ValueError):
+                stream.flush()
+        os._exit(130)
+    return 130
 
 
 def ignore_in_worker() -> None:

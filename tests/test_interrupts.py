@@ -2,17 +2,23 @@
 user runs them (the console scripts, in child processes; see calib/interrupts.py).
 
 Each command is timed once (that run's outputs are the reference), then SIGINT is sent at 10 moments spread over a
-run, then twice 50 ms apart, then three times (the last two while the first is being handled). Every run ends with
+run from the end of the console script's start-up (Python starting and importing cli, timed with `grasp --help`:
+Python's own handling), then twice 50 ms apart, then three times (the last two while the first is being handled). Every run ends with
 exit code 130 and the last line "interrupted" on stderr, or with 0 when it had finished first; never a traceback
 or an abort; its output folder holds every output (each readable) or none, and no temporary file. An interrupted
 `grasp tube-scenes` keeps whole scenes only, and a rerun without --force completes the set.
+
+The last tests send real SIGINTs to this process at the moments the runs above hit only by chance: during a commit
+of outputs, while the arguments are parsed, during the cleanup of a first interrupt.
 """
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,7 +27,9 @@ import numpy as np
 import pytest
 import yaml
 
+from calib import interrupts
 from calib.camera_file import read_camera_file
+from calib.files import write_file_set
 from calib.handeye.handeye_file import read_handeye_file
 from conftest import REPO, SAMPLE_BOARDS
 from grasp.depth.dataset import INTRINSICS_FILE, TUBES_SUFFIX
@@ -62,8 +70,8 @@ class Command:
     """A command under test: its arguments for an output folder, and a check of what that folder holds."""
 
     name: str
-    argv: object  # out folder -> argument list
-    outputs: object  # (out folder, reference folder) -> True when every output is there (each checked), False if none
+    argv: Callable[[Path], list]  # the arguments for an output folder
+    outputs: Callable[[Path, Path], bool]  # (out, reference folder): True when all outputs are there, False if none
 
     def reference(self, root: Path) -> tuple[Path, float]:
         """Run once unhindered into root/name; returns the folder and the run's duration."""
@@ -88,22 +96,26 @@ def _all_or_none(out: Path, names) -> bool:
     return bool(present)
 
 
-def _intrinsics_outputs(out: Path, _reference) -> bool:
+def _intrinsics_outputs(out: Path, reference: Path) -> bool:
+    """camera.yaml (the reference's camera matrix) and its report, or neither."""
     if not _all_or_none(out, ("camera.yaml", "camera_report.png")):
         return False
-    assert read_camera_file(out / "camera.yaml").camera_matrix[0, 0] > 100
+    assert np.allclose(read_camera_file(out / "camera.yaml").camera_matrix,
+                       read_camera_file(reference / "camera.yaml").camera_matrix)
     assert cv2.imread(str(out / "camera_report.png")) is not None
     return True
 
 
-def _handeye_outputs(out: Path, _reference) -> bool:
+def _handeye_outputs(out: Path, reference: Path) -> bool:
+    """handeye.yaml (the reference's X), or nothing."""
     if not _all_or_none(out, ("handeye.yaml",)):
         return False
-    assert np.allclose(read_handeye_file(out / "handeye.yaml").X[3], [0, 0, 0, 1])
+    assert np.allclose(read_handeye_file(out / "handeye.yaml").X, read_handeye_file(reference / "handeye.yaml").X)
     return True
 
 
 def _complete_outputs(out: Path, reference: Path) -> bool:
+    """The completed depth (the reference's), or nothing."""
     if not _all_or_none(out, ("depth.exr",)):
         return False
     assert np.allclose(read_depth(out / "depth.exr"), read_depth(reference / "depth.exr"))
@@ -219,7 +231,7 @@ def test_interrupted_tube_scenes_resume_without_force(commands):
     root, references, startup = commands
     command, reference, duration = references["tube-scenes"]
     out = root / "tube-scenes-resumed"
-    code, stderr = run_with_sigints(command.argv(out), [_moment(startup, duration, 0.6)])
+    code, stderr = run_with_sigints(command.argv(out), [_moment(startup, duration, 0.5)])
     assert code == 130, (code, stderr)
     assert not _scene_outputs(out, reference)
     kept = len(list(out.glob("*" + TUBES_SUFFIX)))
@@ -232,3 +244,49 @@ def test_interrupted_tube_scenes_resume_without_force(commands):
     again = subprocess.run([str(a) for a in command.argv(out)], capture_output=True, text=True, cwd=REPO,
                            timeout=WAIT_S)
     assert again.returncode == 2 and "--force" in again.stderr  # a finished set is not written again by accident
+
+
+def _sigint_self() -> None:
+    """Send this process a real SIGINT and give its handler the chance to run."""
+    os.kill(os.getpid(), signal.SIGINT)
+    time.sleep(0.05)
+
+
+def test_a_sigint_during_a_commit_is_raised_after_the_whole_set_is_written(tmp_path):
+    files = {tmp_path / "a.yaml": b"a: 1\n", tmp_path / "b.yaml": b"b: 2\n"}
+    with interrupts.handled(until_exit=False), pytest.raises(KeyboardInterrupt), interrupts.raising():
+        with interrupts.deferred():
+            _sigint_self()
+            write_file_set(files)  # deferred inside deferred: the signal stays held until the outer block ends
+            assert all(path.read_bytes() == data for path, data in files.items())
+        pytest.fail("the held SIGINT was not raised when the deferred block ended")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.yaml", "b.yaml"]
+
+
+def test_a_sigint_while_arguments_are_parsed_is_raised_when_the_command_starts():
+    with interrupts.handled(until_exit=False):
+        _sigint_self()  # not raised here: no command runs yet
+        with pytest.raises(KeyboardInterrupt), interrupts.raising():
+            pytest.fail("the held SIGINT was not raised as the command started")
+
+
+def test_after_the_first_sigint_further_ones_are_swallowed_and_the_previous_handler_returns():
+    previous = signal.getsignal(signal.SIGINT)
+    cleaned = False
+    with interrupts.handled(until_exit=False), pytest.raises(KeyboardInterrupt), interrupts.raising():
+        try:
+            _sigint_self()
+        except KeyboardInterrupt:
+            _sigint_self()  # during the cleanup of the first one: not interrupted again
+            _sigint_self()
+            cleaned = True
+    assert cleaned  # and the command still ended as interrupted (pytest.raises)
+    assert signal.getsignal(signal.SIGINT) is previous
+
+
+def test_an_error_a_library_makes_of_the_interrupt_ends_the_command_as_interrupted():
+    with interrupts.handled(until_exit=False), pytest.raises(KeyboardInterrupt), interrupts.raising():
+        try:
+            _sigint_self()
+        except KeyboardInterrupt as interrupt:
+            raise ImportError("initialization failed") from interrupt  # as pybind11 does during a module's import
