@@ -163,6 +163,8 @@ def _print_handeye(run) -> None:
         print(f"  excluded {entry['image']}: {entry['reason']}")
     for name in run.not_found:
         print(f"  {name}: board not found")
+    for name in run.flipped:
+        print(f"  {name}: tag pose from IPPE's other solution, the one that agrees with the robot motion")
     def pose_cells(X) -> str:
         rotvec = np.degrees(Rotation.from_matrix(X[:3, :3]).as_rotvec())
         return "".join(f"{v:9.3f}" for v in (*(X[:3, 3] * 1000), *rotvec))
@@ -191,6 +193,8 @@ def _print_handeye(run) -> None:
             print(f"per-view reprojection through the {label} robot poses: median {np.median(values):.3f} px, "
                   f"max {values.max():.3f} px")
     _print_noise(run)
+    if run.intrinsics_decision is not None:
+        print(run.intrinsics_decision.sentence())
     _print_leave_one_out(run.leave_one_out)
     for verdict in run.input_checks:
         print(verdict.summary())
@@ -227,6 +231,7 @@ def cmd_handeye(args) -> int:
     import numpy as np
     from calib.boards import resolve_board
     from calib.files import check_outputs
+    from calib.handeye.joint_intrinsics import refined_camera_path
     from calib.handeye.pipeline import calibrate_handeye
     from calib.handeye.records import handeye_mapping, report_path_for, write_handeye_outputs
     from calib.handeye.refine import RefinementOptions
@@ -236,10 +241,12 @@ def cmd_handeye(args) -> int:
     check_frames(*frames)
     if args.images:
         _count_images(args.images, sys.stderr if args.json else sys.stdout)
-    check_outputs({"--out": args.out, "the report beside --out": None if args.no_report else report_path_for(args.out)},
+    refined_camera = refined_camera_path(args.out, args.intrinsics) if args.images and args.intrinsics else None
+    check_outputs({"--out": args.out, "the report beside --out": None if args.no_report else report_path_for(args.out),
+                   "the refined camera file beside --out": refined_camera},
                   {"--poses": args.poses, "--intrinsics": args.intrinsics, "--camera-poses": args.camera_poses,
                    "--images": _image_files(args.images), "--board": args.board})
-    board = resolve_board(args.board, args.pattern, args.square) if args.images else None
+    board = resolve_board(args.board, args.pattern, args.square, args.tag) if args.images else None
     options = RefinementOptions(
         robot_pose_corrections=not args.no_robot_corrections,
         robot_sigma_m=None if args.robot_sigma_mm is None else args.robot_sigma_mm / 1000,
@@ -257,6 +264,9 @@ def cmd_handeye(args) -> int:
         return 0
     _print_handeye(run)
     print(f"wrote {out}" + (f" and {report}" if report else ""))
+    if run.intrinsics_decision is not None and run.intrinsics_decision.refined:
+        print(f"wrote {refined_camera}: the camera model refined with this hand-eye (use it with {out}; "
+              f"{args.intrinsics} is unchanged)")
     if args.print == "ros2":
         print(f"\n# publish {run.names.x} ({frames[0]} -> {frames[1]}) on /tf_static:")
         print(static_publisher_command(run.X, *frames))
@@ -394,16 +404,18 @@ def cmd_sample_boards(args) -> int:
     from calib.files import refuse_existing_data
     from sim.handeye_cell import generate_charuco_cell_samples, generate_handeye_samples, generate_noisy_handeye_samples
     from sim.sample_intrinsics import ID_BOARD_SETS, generate_id_board_samples, generate_intrinsics_samples
+    from sim.tag_cell import generate_tag_cell_samples
     from sim.validation_sets import generate_validation_sets
 
     if not args.force:
-        refuse_existing_data(args.out, ("intrinsics", "handeye", "handeye_noisy", "handeye_charuco", "validation",
-                                        *(folder for folder, *_ in ID_BOARD_SETS)))
+        refuse_existing_data(args.out, ("intrinsics", "handeye", "handeye_noisy", "handeye_charuco", "handeye_tag",
+                                        "validation", *(folder for folder, *_ in ID_BOARD_SETS)))
     for truth in (generate_intrinsics_samples(Path(args.out) / "intrinsics", seed=args.seed),
                   generate_handeye_samples(Path(args.out) / "handeye", seed=args.seed + 1),
                   generate_noisy_handeye_samples(Path(args.out) / "handeye_noisy", seed=args.seed + 3),
                   *generate_id_board_samples(args.out, seed=args.seed + 3),
-                  generate_charuco_cell_samples(Path(args.out) / "handeye_charuco", seed=args.seed + 5)):
+                  generate_charuco_cell_samples(Path(args.out) / "handeye_charuco", seed=args.seed + 5),
+                  generate_tag_cell_samples(Path(args.out) / "handeye_tag", seed=args.seed + 8)):
         print(f"wrote {truth.parent} (ground truth: {truth.name})")
     print(f"wrote {generate_validation_sets(Path(args.out) / 'validation', seed=args.seed + 2)}")
     return 0
@@ -653,8 +665,7 @@ def build_calib_parser() -> argparse.ArgumentParser:
     intr.add_argument("--jobs", type=num.bounded(limits.JOBS), help="detection threads (default: all cores)")
     intr.add_argument("--working-distance", type=num.bounded(limits.WORKING_DISTANCE_M),
                       help="distance (m) for the projection uncertainty map (default: the median board distance)")
-    intr.add_argument("--no-report", action="store_true", help="skip the PNG report (it takes about as long as the "
-                      "calibration; a failed fit still gets it)")
+    intr.add_argument("--no-report", action="store_true", help="skip the PNG report (a failed fit still gets it)")
     intr.add_argument("--json", action="store_true", help="print a machine-readable summary on stdout")
     intr.set_defaults(func=cmd_intrinsics)
 
@@ -664,6 +675,8 @@ def build_calib_parser() -> argparse.ArgumentParser:
     he.add_argument("--camera-poses", help="board poses T_cam_board from another detector, instead of --images")
     he.add_argument("--intrinsics", help="camera.yaml (required with --images)")
     _add_board_options(he)
+    he.add_argument("--tag", help="a single AprilTag as the target instead of a board: FAMILY:ID:SIZE_M, e.g. "
+                    "36h11:3:0.048 (size: the black square's edge in metres)")
     he.add_argument("--setup", choices=["eye-in-hand", "eye-to-hand"], default="eye-in-hand")
     he.add_argument("--out", default="handeye.yaml", type=num.output_file)
     he.add_argument("--no-robot-corrections", action="store_true",
@@ -674,7 +687,12 @@ def build_calib_parser() -> argparse.ArgumentParser:
     he.add_argument("--robot-sigma-deg", type=num.bounded(limits.ROBOT_SIGMA_DEG),
                     help="robot pose error per axis, rotation (deg; default: "
                     "estimated from the data)")
-    he.add_argument("--refine-intrinsics", action="store_true", help="also refine K and distortion")
+    intrinsics_mode = he.add_mutually_exclusive_group()
+    intrinsics_mode.add_argument("--refine-intrinsics", dest="refine_intrinsics", action="store_true", default=None,
+                                 help="always refine K and distortion with the chain (default: when held-out views "
+                                 "say it predicts better)")
+    intrinsics_mode.add_argument("--no-refine-intrinsics", dest="refine_intrinsics", action="store_false",
+                                 help="hold K and distortion as the camera file gives them")
     he.add_argument("--pixel-sigma-px", type=num.bounded(limits.PIXEL_SIGMA_PX),
                     help="corner noise per coordinate (default: estimated)")
     he.add_argument("--no-leave-one-out", action="store_true", help="skip the leave-one-out table (one refit per "

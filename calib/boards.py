@@ -2,9 +2,10 @@
 
 A board knows its geometry (object points in metres, in the board frame) and how to find itself in a grey image.
 The solvers only ever see (object_points, image_points) pairs, so a new target type is a new class with the same
-methods: the plain checkerboard here, ChArUco and AprilGrid in `calib.marker_boards`. `symmetric` says whether the
-detector's corner order can flip or turn between views (only a checkerboard's can); `y_up` whether the frame has y
-up and z out of the printed face (Kalibr's AprilGrid), so that a camera sees the board from +z, not from -z.
+methods: the plain checkerboard here, ChArUco and AprilGrid in `calib.marker_boards`, one AprilTag in
+`calib.single_tag`. `symmetric` says whether the detector's corner order can flip or turn between views (only a
+checkerboard's can); `y_up` whether the frame has y up and z out of the printed face (Kalibr's AprilGrid, a single
+tag), so that a camera sees the board from +z, not from -z.
 """
 
 from __future__ import annotations
@@ -160,16 +161,22 @@ def board_from_description(data: dict, source="board description"):
     """Build a board from its stored mapping; errors name `source`.
 
     `type: checkerboard` (`inner_corners`, `square_size_m`), `type: charuco` (`squares`, `square_size_m`,
-    `marker_size_m`, `dictionary`) or `type: aprilgrid` (`tags`, `tag_size_m`, `tag_spacing`; Kalibr's
-    `target_type: aprilgrid` file with tagCols/tagRows/tagSize/tagSpacing is read as well).
+    `marker_size_m`, `dictionary`), `type: aprilgrid` (`tags`, `tag_size_m`, `tag_spacing`; Kalibr's
+    `target_type: aprilgrid` file with tagCols/tagRows/tagSize/tagSpacing is read as well) or `type: apriltag`
+    (one tag: `family`, `id`, `tag_size_m`; see `calib.single_tag`).
     """
     board_type = data.get("type", data.get("target_type"))
     if board_type == "charuco":
         return _charuco_from_description(data, source)
     if board_type == "aprilgrid":
         return _aprilgrid_from_description(data, source)
+    if board_type == "apriltag":
+        from calib.single_tag import tag_from_description
+
+        return tag_from_description(data, source)
     if board_type != "checkerboard":
-        raise InputError(f"unsupported board type {board_type!r} (supported: checkerboard, charuco, aprilgrid)", source)
+        raise InputError(f"unsupported board type {board_type!r} (supported: checkerboard, charuco, aprilgrid, "
+                         "apriltag)", source)
     corners = _positive_ints(data, "inner_corners", 2, 2, source, "[cols, rows]")
     return Checkerboard(corners[0], corners[1], _length_m(data, "square_size_m", source))
 
@@ -190,8 +197,15 @@ def board_from_pattern(pattern: str, square_size_m: float) -> Checkerboard:
     )
 
 
-def resolve_board(board_file=None, pattern=None, square_size_m=None):
-    """Pick the board from command-line style options: a file, a pattern + square size, or the default board."""
+def resolve_board(board_file=None, pattern=None, square_size_m=None, tag=None):
+    """Pick the board from command-line style options: a file, a pattern + square size, a single tag's
+    `FAMILY:ID:SIZE` (`calib.single_tag.parse_tag_spec`), or the default board."""
+    if tag is not None:
+        if board_file or pattern or square_size_m is not None:
+            raise InputError("give one of --board, --pattern/--square or --tag, not several")
+        from calib.single_tag import parse_tag_spec
+
+        return parse_tag_spec(tag)
     if board_file and pattern:
         raise InputError("give either --board or --pattern/--square, not both")
     if pattern:

@@ -22,7 +22,9 @@ CAMERA_FILE_FORMAT_VERSION = 1
 
 @dataclass(frozen=True)
 class CameraModel:
-    """A calibrated pinhole camera: K (3x3, px), Brown-Conrady coefficients, image size (px), and its evidence."""
+    """A calibrated pinhole camera: K (3x3, px), Brown-Conrady coefficients, image size (px), and its evidence;
+    `information` is the calibration views' evidence on every parameter (`calib.intrinsics.information`), when
+    the file has it."""
 
     camera_matrix: np.ndarray
     dist_coeffs: np.ndarray
@@ -33,6 +35,7 @@ class CameraModel:
     source_path: str | None = None
     std_devs: dict | None = None
     spelling: str | None = None
+    information: dict | None = None
 
 
 def ros_matrix(values, rows: int, cols: int) -> dict:
@@ -69,5 +72,20 @@ def read_camera_file(path) -> CameraModel:
     return CameraModel(
         K, fields.dist_coeffs, fields.image_size_px, fields.distortion_model,
         float(rms) if isinstance(rms, (int, float)) and not isinstance(rms, bool) else None, sha256_file(path),
-        str(path), std_devs, fields.spelling,
+        str(path), std_devs, fields.spelling, _information(extra.get("information"), len(fields.dist_coeffs)),
     )
+
+
+def _information(block, coefficient_count) -> dict | None:
+    """The `information` block as arrays when it is well formed for this model, else None (then unused)."""
+    if not isinstance(block, dict):
+        return None
+    count = 4 + coefficient_count
+    try:
+        normal = np.asarray(block.get("normal_matrix"), dtype=np.float64)
+        gradient = np.asarray(block.get("gradient"), dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if normal.shape != (count, count) or gradient.shape != (count,) or not np.all(np.isfinite(normal)):
+        return None
+    return {"normal_matrix": normal, "gradient": gradient}

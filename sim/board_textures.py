@@ -1,4 +1,4 @@
-"""The printed appearance of id boards (ChArUco, AprilGrid) as exact texel maps, for the renderer.
+"""The printed appearance of id boards (ChArUco, AprilGrid, a single AprilTag) as exact texel maps, for the renderer.
 
 Every edge of these boards (squares, marker bits, tag gaps) falls on a whole number of texels, so looking a board
 point up in the texel map gives the printed pattern exactly: the texel size only has to divide every feature size,
@@ -14,8 +14,10 @@ import cv2
 import numpy as np
 
 from calib.marker_boards import AprilGrid, CharucoBoard, aruco_dictionary
+from calib.single_tag import SingleTag
 
 QUIET_ZONE_M = 0.015
+TAG_MARGIN_BITS = 2  # a single tag's white plate beyond its black border (12 mm for a 48 mm tag)
 _MAX_SUBDIVISION = 64
 
 
@@ -99,6 +101,17 @@ def aprilgrid_texture(board: AprilGrid) -> BoardTexture:
     return BoardTexture(texels, texel, x_min, y_top, y_up=True)
 
 
+def single_tag_texture(tag: SingleTag) -> BoardTexture:
+    """One AprilTag as printed on a plate: the tag (8 x 8 bits, black border included) with `TAG_MARGIN_BITS` bits
+    of white plate around it, the table beyond. The tag frame has its origin at the centre and y up."""
+    bit = tag.tag_size_m / 8
+    margin = TAG_MARGIN_BITS
+    texels = np.ones((8 + 2 * margin, 8 + 2 * margin), np.float32)
+    texels[margin:-margin, margin:-margin] = _marker_texels(aruco_dictionary(tag.dictionary), tag.tag_id, 8)
+    edge = (4 + margin) * bit
+    return BoardTexture(texels, bit, -edge, edge, y_up=True)
+
+
 def board_y_up(board) -> bool:
     """True for boards whose frame has y up and z out of the printed face (Kalibr's AprilGrid): a camera sees them
     from +z, where it sees a checkerboard or a ChArUco board from -z."""
@@ -106,9 +119,11 @@ def board_y_up(board) -> bool:
 
 
 def board_texture(board) -> BoardTexture:
-    """The texel map of an id board (ChArUco or AprilGrid)."""
+    """The texel map of an id board (ChArUco, AprilGrid or a single AprilTag)."""
     if isinstance(board, CharucoBoard):
         return charuco_texture(board)
     if isinstance(board, AprilGrid):
         return aprilgrid_texture(board)
+    if isinstance(board, SingleTag):
+        return single_tag_texture(board)
     raise TypeError(f"no texture for {type(board).__name__}")

@@ -42,9 +42,10 @@ PRINTED_FROM_Y_UP = np.diag([1.0, -1.0, -1.0])  # R_printed_board of a y-up, z-o
 def generate_intrinsics_samples(out_dir=DEFAULT_OUT_DIR, seed: int = DEFAULT_SEED, views: int = 24,
                                 board_file=DEFAULT_BOARD_FILE, partial_every: int = 0,
                                 supersample: int = SUPERSAMPLE, distance_range_m=DISTANCE_RANGE_M,
-                                own_render_rng: bool = False, render_views=None) -> Path:
+                                own_render_rng: bool = False, render_views=None, camera=None) -> Path:
     """Render `views` board images `view_00.png`, ... into `out_dir` and write `ground_truth.yaml` beside them.
 
+    `camera` is the PinholeCamera seen through (default: the D435i colour camera at 640 x 480, the embedded sets').
     `board_file` names the board (any type), `distance_range_m` the depths of the board centre (metres); with
     `partial_every` = k > 0, every k-th view is slid partly out of the image (`_slide_partly_out`), which only
     boards with corner ids can use. Returns the ground-truth file's
@@ -54,7 +55,7 @@ def generate_intrinsics_samples(out_dir=DEFAULT_OUT_DIR, seed: int = DEFAULT_SEE
     """
     out_dir = Path(out_dir)
     rng = np.random.default_rng(seed)
-    camera = d435i_color_camera()
+    camera = camera or d435i_color_camera()
     board = load_board(board_file)
 
     view_records = []

@@ -215,6 +215,7 @@ def test_refine_intrinsics_pulls_a_wrong_focal_length_back(true_camera_file, tmp
                             options=RefinementOptions(refine_intrinsics=True))
     fx_true = handeye_truth["camera_matrix"][0][0]
     assert abs(run.refinement.camera_matrix[0, 0] - fx_true) < 1.0
-    fixed = calibrate_handeye(HANDEYE_SAMPLES / "poses.yaml", wrong, board, images=HANDEYE_SAMPLES / "images")
+    fixed = calibrate_handeye(HANDEYE_SAMPLES / "poses.yaml", wrong, board, images=HANDEYE_SAMPLES / "images",
+                              options=RefinementOptions(refine_intrinsics=False))
     truth = np.array(handeye_truth["T_ee_cam"])
     assert transform_distance(run.X, truth)[0] < transform_distance(fixed.X, truth)[0]

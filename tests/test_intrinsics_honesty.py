@@ -14,7 +14,6 @@ from calib.boards import DEFAULT_BOARD_FILE, board_from_pattern, load_board
 from calib.detection_checks import grid_order_cause, projective_residual_cause
 from calib.intrinsics.detect_views import detect_board_in_images
 from calib.intrinsics.image_set import list_images
-from calib.intrinsics.model_choice import SCORE_TOLERANCE
 from calib.intrinsics.pipeline import solve_and_assess
 from calib.intrinsics.uncertainty import parameter_covariance, projection_uncertainty
 from calib.intrinsics.zhang import calibrate_zhang
@@ -122,12 +121,11 @@ def test_five_views_get_the_simplest_model_they_support_and_say_so(left_glob, tm
     assert proc.returncode == 0, proc.stderr
     assert "chosen automatically (only 5 views)" in proc.stdout
     choice = yaml.safe_load(out.read_text())["calibration"]["model_choice"]
-    scores = choice["held_out_rms_px"]
+    scores = choice["prediction_rms_px"]
     labels = list(scores)
     assert labels[0] == "full 5-coefficient model" and choice["chosen"] != labels[0]
-    best = min(scores.values())
-    assert scores[choice["chosen"]] <= SCORE_TOLERANCE * best + 1e-9
-    assert all(scores[label] > SCORE_TOLERANCE * best for label in labels[labels.index(choice["chosen"]) + 1:])
+    assert scores[choice["chosen"]] <= min(scores.values()) + choice["score_noise_px"]
+    assert any(not decision["kept"] for decision in choice["terms"].values())
     explicit = run_cli("intrinsics", "--images", folder, "--pattern", "9x6", "--square", "0.025", "--out",
                        tmp_path / "explicit.yaml", "--distortion", "plumb_bob")
     assert explicit.returncode == 0 and "chosen automatically" not in explicit.stdout

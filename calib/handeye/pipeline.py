@@ -17,11 +17,14 @@ from calib.handeye.chain import CHAIN_NAMES, require_setup, robot_side
 from calib.handeye.closed_form import board_from_x, compare_methods
 from calib.handeye.conventions import check_conventions, check_intrinsics
 from calib.handeye.inputs import board_views_for_camera, pair_by_name
+from calib.handeye.joint_intrinsics import fixed_noise, solve_deciding_intrinsics
 from calib.handeye.leave_one_out import leave_one_out, refinement_predicts_worse
 from calib.handeye.motion_quality import assess_motion, refuse_unmoved_robot
 from calib.handeye.pose_file import read_camera_poses, read_robot_poses
 from calib.handeye.refine import RefinementOptions, refine_chain
 from calib.handeye.refine_poses import refine_chain_from_poses
+from calib.handeye.tag_poses import resolve_tag_poses
+from calib.single_tag import SingleTag
 
 
 @dataclass
@@ -54,6 +57,8 @@ class HandEyeRun:
     robot_noise: dict | None = None
     leave_one_out: dict = field(default_factory=dict)
     input_checks: list = field(default_factory=list)
+    intrinsics_decision: object = None
+    flipped: list[str] = field(default_factory=list)  # tag views given IPPE's other solution (tag_poses)
 
 
 # UR repeatability (UR5 datasheet: +-0.1 mm) and a matching rotation, as RMS of the pose error's magnitude.
@@ -141,6 +146,7 @@ class _Observations:
     pnp_rms_px: dict = field(default_factory=dict)
     detected_C: list = field(default_factory=list)
     turn: np.ndarray | None = None
+    flipped: list = field(default_factory=list)
 
     def kept(self, items):
         return [items[i] for i in self.keep]
@@ -151,9 +157,10 @@ def _from_images(images, board, camera, camera_path, robot, poses_path, setup, d
     paths, views, not_found = board_views_for_camera(images, board, camera, detector, camera_path)
     pair_by_name(robot, [p.name for p in paths], poses_path, "images")
     inputs["images"] = {v.name: v.source_sha256 for v in views}
-    poses = [estimate_board_pose(v, camera) for v in views]
     names = [v.name for v in views]
     A = [robot_side(robot[n], setup) for n in names]
+    tag = resolve_tag_poses(views, camera, A) if isinstance(board, SingleTag) else None  # IPPE's two solutions
+    poses = tag.poses if tag is not None else [estimate_board_pose(v, camera) for v in views]
     C = [p.T_cam_board for p in poses]
     # id boards (ChArUco, AprilGrid) have one corner order only
     turn = half_turn_transform(board.pattern_size, board.square_size_m) if board.symmetric else None
@@ -166,8 +173,10 @@ def _from_images(images, board, camera, camera_path, robot, poses_path, setup, d
         if flag:
             views[i], C[i] = turn_view(views[i]), C[i] @ turn
             obs.turned.append(names[i])
-    obs.keep = _exclude(refused, lambda i: "board corner order agrees with the robot motion in neither or both "
-                        "half-turns (wrong image/pose pairing?)", names, obs.excluded)
+    tag_refused = tag.refused if tag is not None else {}
+    obs.flipped = [names[i] for i in tag.flipped] if tag is not None else []
+    obs.keep = _exclude([*refused, *tag_refused], lambda i: tag_refused.get(i, "board corner order agrees with the "
+                        "robot motion in neither or both half-turns (wrong image/pose pairing?)"), names, obs.excluded)
     rms = obs.kept([p.rms_px for p in poses])
     blurred = robust.pnp_outliers(rms)
     kept_positions = _exclude(blurred, lambda k: f"board pose fits poorly: PnP RMS {rms[k]:.2f} px (blurred or "
@@ -193,15 +202,9 @@ def _initial_method(methods):
     raise InputError("every closed-form hand-eye method failed on these views: the motion is degenerate")
 
 
-def _fixed_noise(options, noise) -> RefinementOptions:
-    """`options` with every sigma fixed at the value the full solve used (for the leave-one-out refits)."""
-    sigmas = noise["sigmas"]
-    return replace(options, pixel_sigma_px=sigmas["pixel"], robot_sigma_m=sigmas.get("robot_translation"),
-                   robot_sigma_rad=sigmas.get("robot_rotation"))
-
-
 def _refine(obs, A_used, C_used, X0, Y0, camera, options, warnings):
-    """The refinement on the kept views and a function refitting it on a subset (same noise) for leave-one-out."""
+    """The refinement on the kept views, the options it used, a function refitting it on a subset (same noise) for
+    leave-one-out, and the intrinsics decision (`calib.handeye.joint_intrinsics`; None without corners)."""
     if obs.views is None:
         refinement = refine_chain_from_poses(A_used, C_used, X0, Y0)
 
@@ -209,21 +212,29 @@ def _refine(obs, A_used, C_used, X0, Y0, camera, options, warnings):
             result = refine_chain_from_poses([A_used[i] for i in indices], [C_used[i] for i in indices],
                                              refinement.X, refinement.Y, refinement.noise["sigmas"])
             return result.X, result.Y
-        return refinement, refit
+        return refinement, options, refit, None
     if options.refine_intrinsics and not camera.std_devs:
         warnings.append("--refine-intrinsics needs the intrinsics' standard deviations (calibration.std_devs in "
                         "a camera file from calib intrinsics); this camera file has none, so the intrinsics were "
                         "held fixed")
-        options = replace(options, refine_intrinsics=False)
     views = obs.kept(obs.views)
-    refinement = refine_chain(views, A_used, X0, Y0, camera, options, camera.std_devs)
-    fixed = _fixed_noise(options, refinement.noise)
+    refinement, options, decision = solve_deciding_intrinsics(views, A_used, X0, Y0, camera, options)
+    fixed = fixed_noise(options, refinement.noise)
 
     def refit(indices):
         result = refine_chain([views[i] for i in indices], [A_used[i] for i in indices], refinement.X, refinement.Y,
                               camera, fixed, camera.std_devs)
         return result.X, result.Y
-    return refinement, refit
+    return refinement, options, refit, decision
+
+
+def _solved_camera(obs, camera, C_used, refinement, decision):
+    """The camera model the result comes with and the board poses through it: the refined intrinsics (board poses
+    re-estimated by PnP) when they were refined with the chain, else the file's and the poses as measured."""
+    if decision is None or not decision.refined:
+        return camera, C_used
+    solved = replace(camera, camera_matrix=refinement.camera_matrix, dist_coeffs=refinement.dist_coeffs)
+    return solved, [estimate_board_pose(view, solved).T_cam_board for view in obs.kept(obs.views)]
 
 
 def _check_inputs(obs, poses_path, camera_poses_path, setup, camera, camera_path, force, warnings) -> list:
@@ -281,14 +292,16 @@ def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_p
     methods = compare_methods(A_used, C_used)
     X0 = _initial_method(methods)
     Y0 = board_from_x(A_used, X0, C_used)
-    refinement, refit = _refine(obs, A_used, C_used, X0, Y0, camera, options, warnings)
+    refinement, options, refit, decision = _refine(obs, A_used, C_used, X0, Y0, camera, options, warnings)
     per_view = dict(zip(names, refinement.per_view_rms_px))
     noise = robot_noise_summary(refinement.noise)
     if robot_noise_warning(noise):
         warnings.append(robot_noise_warning(noise))
     table = {}
     if with_leave_one_out:
-        table = leave_one_out(A_used, C_used, obs.kept(obs.views) if with_corners else None, camera, refit)
+        held_out_camera, held_out_C = _solved_camera(obs, camera, C_used, refinement, decision)
+        table = leave_one_out(A_used, held_out_C, obs.kept(obs.views) if with_corners else None, held_out_camera,
+                              refit)
         warning = refinement_predicts_worse(table)
         if warning:
             warnings.append(warning)
@@ -297,5 +310,6 @@ def calibrate_handeye(poses_path, camera_path, board=None, images=None, camera_p
         refinement.sigma_rotation_rad, methods, names, {n: robot[n] for n in names}, dict(zip(names, C_used)),
         per_view, obs.excluded, obs.not_found, obs.turned, warnings, board, camera, inputs, refinement,
         refinement.noise["sigmas"].get("pixel"), options, obs.pnp_rms_px,
-        dict(zip(names, refinement.per_view_corrected_rms_px)), noise, table, input_checks,
+        dict(zip(names, refinement.per_view_corrected_rms_px)), noise, table, input_checks, decision,
+        flipped=[n for n in obs.flipped if n in names],
     )

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import numpy as np
 
 from calib import __version__
 from calib.files import dump_yaml, utc_now_iso, write_file_set
+from calib.handeye.joint_intrinsics import refined_camera_mapping, refined_camera_path
 from calib.handeye.report import handeye_report_png
 from calib.handeye.ros_publish import DEFAULT_CHILD_FRAME, DEFAULT_PARENT_FRAMES
 from calib.transforms import nested_list, quaternion_xyzw
@@ -45,13 +47,17 @@ def _noise_block(run) -> dict:
 
 
 def _leave_one_out_block(table) -> dict:
-    """Held-out prediction per method, rounded for the file (per-view rows included)."""
+    """Held-out prediction per method, rounded for the file (per-view rows included), and the leave-one-out
+    (jackknife) 1-sigma of X per axis (mm, deg), to set beside `uncertainty_1sigma`."""
     def rounded(value, digits):
         return None if value is None else round(value, digits)
 
     return {name: {"reprojection_rms_px": rounded(row["reprojection_rms_px"], 4),
                    "translation_rms_mm": round(row["translation_rms_mm"], 4),
                    "rotation_rms_deg": round(row["rotation_rms_deg"], 5),
+                   "jackknife_1sigma": {
+                       "translation_mm": [round(float(v) * 1000, 5) for v in row["jackknife_sigma_translation_m"]],
+                       "rotation_deg": [round(float(np.degrees(v)), 6) for v in row["jackknife_sigma_rotation_rad"]]},
                    "per_view": [{"px": rounded(v["px"], 4), "mm": round(v["mm"], 4), "deg": round(v["deg"], 5)}
                                 for v in row["per_view"]]}
             for name, row in table.items()}
@@ -106,10 +112,12 @@ def handeye_mapping(run, camera_path, camera_poses_only=False, frames=None) -> d
         "excluded_views": run.excluded,
         "board_not_found": run.not_found,
         "half_turned_views": run.turned,
+        "flipped_tag_poses": run.flipped,
         "warnings": run.warnings,
         "input_checks": [verdict.as_record() for verdict in run.input_checks],
         "board": run.board.describe() if run.board is not None else None,
         "intrinsics": {"file": str(Path(camera_path).name), "sha256": run.inputs["intrinsics"]} if camera_path else None,
+        "intrinsics_refinement": run.intrinsics_decision.as_record() if run.intrinsics_decision else None,
         "inputs_sha256": run.inputs,
     }
 
@@ -122,10 +130,19 @@ def report_path_for(handeye_path) -> Path:
 
 def write_handeye_outputs(run, out_path, camera_path, camera_poses_only=False, frames=None,
                           with_report=True) -> tuple[Path, Path | None]:
-    """Write the report and handeye.yaml as one set (both appear together or neither); returns both paths.
-    `with_report=False` writes handeye.yaml alone; the report path returned is then None."""
+    """Write the report, handeye.yaml and, when the intrinsics were refined with the chain, the refined camera file
+    (`calib.handeye.joint_intrinsics.refined_camera_path`, named with its hash in handeye.yaml) as one set (all
+    appear together or none); returns the first two paths. `with_report=False` skips the report (its path returned
+    is then None). The original camera file is never touched."""
     mapping = handeye_mapping(run, camera_path, camera_poses_only, frames)
-    files = {Path(out_path): dump_yaml(mapping).encode("utf-8")}
+    files = {}
+    if run.intrinsics_decision is not None and run.intrinsics_decision.refined:
+        refined = dump_yaml(refined_camera_mapping(run)).encode("utf-8")
+        path = refined_camera_path(out_path, camera_path)
+        files[path] = refined
+        mapping["intrinsics_refinement"]["refined_camera_file"] = {"file": path.name,
+                                                                   "sha256": hashlib.sha256(refined).hexdigest()}
+    files[Path(out_path)] = dump_yaml(mapping).encode("utf-8")
     report = report_path_for(out_path) if with_report else None
     if report is not None:
         files[report] = handeye_report_png(run)

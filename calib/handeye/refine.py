@@ -5,7 +5,11 @@ corner compares the detected pixel with the prediction K, dist(X^-1 A_i^-1 Y p_k
 and a Huber kernel whose threshold is in units of that noise. Optionally:
 - per-view robot-pose corrections: A_i becomes an unknown with a prior centred on the measured pose;
 - the intrinsics (fx, fy, cx, cy and the distortion coefficients) become an unknown with a prior from their
-  calibration standard deviations (a parameter without one is held).
+  calibration standard deviations (a parameter without one is held). When the camera file carries the
+  calibration views' information on every parameter (`calib.intrinsics.information`), the prior is that instead:
+  a Gaussian with their full information matrix, held coefficients (standard deviation 0) held, and those named in
+  `RefinementOptions.freed_intrinsics` free, with an extra loose prior (FREED_PRIOR_SIGMAS) that only keeps the
+  normal equations regular; the intrinsics views and the hand-eye views are then solved as one data set.
 The pixel sigma and the robot's translation and rotation sigmas are estimated from the data by variance-component
 estimation (`calib.handeye.variance_components`) unless given; a real arm's pose readings are often off by
 millimetres, far more than its repeatability, and a prior that is too tight pushes that error into X.
@@ -30,6 +34,10 @@ DEFAULT_PIXEL_SIGMA_PX = 0.3
 ROBOT_SIGMA_START_M, ROBOT_SIGMA_START_RAD = 5e-4, np.radians(0.05)
 PIXEL_SIGMA_FLOOR_PX, ROBOT_SIGMA_FLOOR_M, ROBOT_SIGMA_FLOOR_RAD = 0.005, 1e-6, np.radians(1e-4)
 HELD_SIGMA = 1e-6
+INTRINSICS_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
+# Loose priors of freed coefficients (dimensionless): wide against any lens, narrow enough to keep the normal
+# equations regular.
+FREED_PRIOR_SIGMAS = {"p1": 0.01, "p2": 0.01, "k3": 1.0, "k4": 1.0, "k5": 1.0, "k6": 1.0}
 _X, _Y = gtsam.symbol("x", 0), gtsam.symbol("y", 0)
 _K = gtsam.symbol("k", 0)
 
@@ -47,13 +55,18 @@ def _intrinsics_from_vector(vector):
 @dataclass(frozen=True)
 class RefinementOptions:
     """What the refinement estimates besides X and Y. A sigma left None is estimated from the data (see
-    `calib.handeye.variance_components`); a given one (robot per axis in m / rad, pixel per coordinate in px) is kept."""
+    `calib.handeye.variance_components`); a given one (robot per axis in m / rad, pixel per coordinate in px) is kept.
+
+    `refine_intrinsics`: True refines them, False holds them, None lets `calib.handeye.joint_intrinsics` decide by
+    the data (`refine_chain` itself treats None as False). `freed_intrinsics` names held coefficients to free
+    (module docstring)."""
 
     robot_pose_corrections: bool = True
     robot_sigma_m: float | None = None
     robot_sigma_rad: float | None = None
-    refine_intrinsics: bool = False
+    refine_intrinsics: bool | None = None
     pixel_sigma_px: float | None = None
+    freed_intrinsics: tuple = ()
 
 
 @dataclass
@@ -63,7 +76,8 @@ class RefinementResult:
     X's 1-sigma: translation in the X parent frame (m), rotation about X's axes (rad); `covariance_X` is the 6x6
     covariance in gtsam's tangent order [rotation, translation] (right perturbation of X). `per_view_rms_px` is the
     reprojection through the measured robot poses, `per_view_corrected_rms_px` through the corrected ones. `noise`
-    holds the sigmas used and which were estimated.
+    holds the sigmas used and which were estimated. `covariance_intrinsics` is the covariance of the refined
+    [fx, fy, cx, cy, k1, ...] (px, dimensionless), scaled like X's, when the intrinsics were refined.
     """
 
     X: np.ndarray
@@ -80,6 +94,7 @@ class RefinementResult:
     per_view_corrected_rms_px: list = field(default_factory=list)
     noise: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
+    covariance_intrinsics: np.ndarray | None = None
 
 
 class _ViewProjection:
@@ -190,14 +205,19 @@ def refine_chain(views, A_list, X0, Y0, camera, options=RefinementOptions(), cam
         start = _ViewProjection.intrinsics_vector(camera.camera_matrix, camera.dist_coeffs)
         initial.insert(_K, start)
         ordering.push_back(_K)
-        prior = gtsam.noiseModel.Diagonal.Sigmas(_intrinsics_prior_sigmas(camera_std_devs, len(start)))
+        if camera.information is not None:
+            held = held_parameters(camera_std_devs, len(start), options.freed_intrinsics)
+            prior = _information_prior(start, camera.information, held, options.freed_intrinsics)
+        else:
+            prior = gtsam.PriorFactorVector(_K, start, gtsam.noiseModel.Diagonal.Sigmas(
+                intrinsics_prior_sigmas(camera_std_devs, len(start))))
 
     def build(sigmas):
         graph, groups = gtsam.NonlinearFactorGraph(), []
         robot_noise = gtsam.noiseModel.Diagonal.Sigmas(
             np.array([sigmas["robot_rotation"]] * 3 + [sigmas["robot_translation"]] * 3))
         if intrinsics_key is not None:
-            graph.add(gtsam.PriorFactorVector(_K, start, prior))
+            graph.add(prior)
             groups += ["intrinsics_prior"] * len(start)
         for i, (view, A, projection) in enumerate(zip(views, A_list, projections)):
             robot_key = _robot_key(i) if options.robot_pose_corrections else None
@@ -217,10 +237,37 @@ def refine_chain(views, A_list, X0, Y0, camera, options=RefinementOptions(), cam
     return _collect(estimate, views, A_list, projections, camera, options)
 
 
-def _intrinsics_prior_sigmas(std_devs, count):
+def intrinsics_prior_sigmas(std_devs, count):
     """Prior sigmas of [fx, fy, cx, cy, k1, ...] from the camera file's std_devs; a parameter without one is held."""
-    names = ["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"][:count]
-    return np.array([max(float(std_devs.get(n, HELD_SIGMA)), HELD_SIGMA) for n in names])
+    return np.array([max(float(std_devs.get(n, HELD_SIGMA)), HELD_SIGMA) for n in INTRINSICS_NAMES[:count]])
+
+
+def held_parameters(std_devs, count, freed=()) -> np.ndarray:
+    """Which of [fx, fy, cx, cy, k1, ...] the prior holds: no standard deviation (or 0) and not `freed`."""
+    return np.array([float(std_devs.get(n, 0.0)) <= 0.0 and n not in freed for n in INTRINSICS_NAMES[:count]])
+
+
+def _information_prior(start, information, held, freed):
+    """The calibration views' Gaussian on the intrinsics (module docstring) as one factor on _K: whitened rows of
+    the free parameters about the mean the views imply with the held ones at their start values, then one row per
+    held parameter (HELD_SIGMA)."""
+    free = ~held
+    normal = information["normal_matrix"][np.ix_(free, free)].copy()
+    names = [n for n, f in zip(INTRINSICS_NAMES, free) if f]
+    normal += np.diag([1.0 / FREED_PRIOR_SIGMAS[n] ** 2 if n in freed else 0.0 for n in names])
+    mean = start[free] + np.linalg.solve(normal, information["gradient"][free])
+    whitening = np.linalg.cholesky(normal).T
+    jacobian = np.zeros((len(start), len(start)))
+    jacobian[:free.sum(), free] = whitening
+    jacobian[free.sum():, held] = np.eye(held.sum()) / HELD_SIGMA
+
+    def error(this, values, H):
+        vector = values.atVector(_K)
+        if H is not None:
+            H[0] = jacobian
+        return np.concatenate([whitening @ (vector[free] - mean), (vector[held] - start[held]) / HELD_SIGMA])
+
+    return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(len(start)), [_K], error)
 
 
 def _view_rms(projection, view, X, Y, A, intrinsics) -> float:
@@ -242,7 +289,9 @@ def _collect(estimate, views, A_list, projections, camera, options) -> Refinemen
     measured = [_view_rms(p, v, X, Y, A, intrinsics) for v, A, p in zip(views, A_list, projections)]
     corrected = [_view_rms(p, v, X, Y, A, intrinsics) for v, A, p in zip(views, robot_poses, projections)]
     K, dist = (camera.camera_matrix, camera.dist_coeffs) if intrinsics is None else _intrinsics_from_vector(intrinsics)
+    covariance_intrinsics = None if intrinsics is None else estimate.covariance[-len(intrinsics):, -len(intrinsics):]
     return RefinementResult(
         X, Y, np.sqrt(np.diag(translation_cov)), rotation_sigma, measured, robot_poses, K, dist,
         estimate.rounds, estimate.graph.error(values), covariance, corrected, estimate.summary(),
+        covariance_intrinsics=covariance_intrinsics,
     )

@@ -8,7 +8,9 @@ discrepancy has two sources, each with one sigma per axis:
   and the covariance depends on the view;
 - the detector's error of the board pose, about the board itself (its depth axis usually the worst).
 So Sigma_i = Ad(C_i^-1) diag(camera) Ad(C_i^-1)^T + diag(board), and the twelve variances are estimated from the
-residuals by variance-component estimation (`estimate_covariance_components`). The covariance of X is scaled by
+residuals by variance-component estimation (`estimate_covariance_components`); with too few views for twelve
+(below MIN_REDUNDANCY_PER_COMPONENT redundant rows each: fewer than 22 views) four, one per source and kind shared
+by its three axes (POOLS). The covariance of X is scaled by
 the a-posteriori variance factor, so its 1-sigma reflects the data's own scatter.
 """
 
@@ -25,6 +27,8 @@ GROUPS = tuple(f"{side}_{kind}_{axis}" for side in SIDES for kind in ("rotation"
 ROTATION_SIGMA_START_RAD = np.radians(0.1)
 TRANSLATION_SIGMA_START_M = 1e-3
 FLOORS = {g: (1e-7 if "rotation" in g else 1e-8) ** 2 for g in GROUPS}  # variances (rad^2, m^2)
+# With few views the three axes of each source and kind share one variance (`pools_for_redundancy`).
+POOLS = {g: g[:-2] for g in GROUPS}
 _X, _Y = gtsam.symbol("x", 0), gtsam.symbol("y", 0)
 _STEP = 1e-7
 
@@ -85,7 +89,7 @@ def refine_chain_from_poses(A_list, C_list, X0, Y0, sigmas=None) -> RefinementRe
     start = sigmas or {g: ROTATION_SIGMA_START_RAD if "rotation" in g else TRANSLATION_SIGMA_START_M for g in GROUPS}
     components = _components(C_list)
     estimate = estimate_covariance_components(build, initial, components, {g: s**2 for g, s in start.items()},
-                                              () if sigmas else GROUPS, ordering, FLOORS)
+                                              () if sigmas else GROUPS, ordering, FLOORS, pools=POOLS)
     X, Y = estimate.values.atPose3(_X).matrix(), estimate.values.atPose3(_Y).matrix()
     covariance = estimate.covariance[:6, :6]
     translation_cov = X[:3, :3] @ covariance[3:, 3:] @ X[:3, :3].T

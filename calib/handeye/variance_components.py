@@ -15,6 +15,11 @@ touches residuals that are unlikely under the estimated noise.
 Sigma_i = sum_k c_k Q_ik (for example one error source seen through a view-dependent map plus another one seen
 directly): with the whitening W_i of Sigma_i and R = I - H, component k has chi2_k = sum_i b_i^T W_i c_k Q_ik W_i^T b_i
 and redundancy r_k = sum_i tr(W_i c_k Q_ik W_i^T R_ii), which add up to the totals; c_k <- c_k chi2_k / r_k.
+With few measurements per component the estimate overfits: each component follows the chance scatter of the few
+residuals it explains, the solve leans on the rows that happen to look precise, and the 1-sigma comes out too small
+(six views, twelve components: half the Monte Carlo error). So when the redundancy per estimated component would be
+below MIN_REDUNDANCY_PER_COMPONENT, the components named into one pool share one variance (its chi2 and
+redundancy summed over its members), and the redundancy per variance is that of the pools.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from scipy.stats import chi2
 
 MAX_ROUNDS = 15
 TOLERANCE = 0.01
+MIN_REDUNDANCY_PER_COMPONENT = 10.0
 OUTLIER_QUANTILE = 0.99
 
 
@@ -85,16 +91,22 @@ def group_statistics(graph, values, ordering, row_groups):
     return chi2_by, redundancy_by, factor
 
 
-def _iterate(solve_round, initial, variances, estimated, floors) -> NoiseEstimate:
+def _iterate(solve_round, initial, variances, estimated, floors, pools=None) -> NoiseEstimate:
     """The shared iteration: `solve_round(variances, values) -> (values, graph, chi2_by, redundancy_by, factor)`;
     each estimated variance is rescaled by its chi2 / redundancy until every ratio is about 1 (or the variance sits
-    at its floor). Fixed groups keep the sigma they were given."""
+    at its floor). Fixed groups keep the sigma they were given. `pools` (estimated group -> pool name) ties groups:
+    they get the ratio of their pool's summed chi2 over its summed redundancy."""
     given = {k: float(np.sqrt(v)) for k, v in variances.items()}
     variances = dict(variances)
+    pools = pools or {k: k for k in estimated}
     values = initial
     for rounds in range(1, MAX_ROUNDS + 1):
         values, graph, chi2_by, redundancy_by, factor = solve_round(variances, values)
-        ratios = {k: chi2_by[k] / max(redundancy_by[k], 1e-9) for k in estimated}
+        pooled_chi2, pooled_redundancy = {}, {}
+        for k in estimated:
+            pooled_chi2[pools[k]] = pooled_chi2.get(pools[k], 0.0) + chi2_by[k]
+            pooled_redundancy[pools[k]] = pooled_redundancy.get(pools[k], 0.0) + redundancy_by[k]
+        ratios = {k: pooled_chi2[pools[k]] / max(pooled_redundancy[pools[k]], 1e-9) for k in estimated}
         converged = all(abs(np.sqrt(r) - 1) < TOLERANCE or variances[k] <= floors.get(k, 0) and r < 1
                         for k, r in ratios.items())
         if converged or rounds == MAX_ROUNDS:
@@ -145,15 +157,33 @@ def _component_statistics(graph, values, ordering, whitened):
     return chi2_by, redundancy_by, factor
 
 
+def pools_for_redundancy(redundancy, estimated, pools) -> dict:
+    """Estimated component -> the variance it is estimated with: itself, or its pool (`pools`: component -> pool
+    name) when `redundancy` (measurement rows less unknowns) per estimated component is below
+    MIN_REDUNDANCY_PER_COMPONENT (module docstring)."""
+    if not pools or redundancy >= MIN_REDUNDANCY_PER_COMPONENT * len(estimated):
+        return {k: k for k in estimated}
+    return {k: pools[k] for k in estimated}
+
+
 def estimate_covariance_components(build, initial, components, variances, estimated, ordering, floors,
-                                   max_iterations=100) -> NoiseEstimate:
+                                   max_iterations=100, pools=None) -> NoiseEstimate:
     """Solve `build(covariances) -> graph` (one factor per covariance, in order, each whitened by
     `sqrt_information` of it) and re-estimate the `estimated` components' variances until stable (module docstring).
 
     `components` maps names to per-factor unit shapes Q_ik (d x d), `variances` to starting (or fixed) c_k,
-    `floors` to the smallest variance a component may take. The estimate's `sigmas` are sqrt(c_k).
+    `floors` to the smallest variance a component may take. `pools` (component -> pool name) names the components
+    that share one variance when the data are too few to estimate each (`pools_for_redundancy`); pooled components
+    start from their pool's mean variance. The estimate's `sigmas` are sqrt(c_k).
     """
     count = len(next(iter(components.values())))
+    dimension = next(iter(components.values()))[0].shape[0]
+    pools = pools_for_redundancy(count * dimension - initial.dim(), estimated, pools)
+    variances = dict(variances)
+    for pool in set(pools.values()):
+        members = [k for k in estimated if pools[k] == pool]
+        start = float(np.mean([variances[k] for k in members]))
+        variances.update(dict.fromkeys(members, start))
 
     def solve_round(variances, values):
         covariances = [sum(variances[k] * components[k][i] for k in components) for i in range(count)]
@@ -163,4 +193,4 @@ def estimate_covariance_components(build, initial, components, variances, estima
         whitened = {k: [W @ (variances[k] * Q) @ W.T for W, Q in zip(whitening, components[k])] for k in components}
         return (values, graph, *_component_statistics(graph, values, ordering, whitened))
 
-    return _iterate(solve_round, initial, variances, estimated, floors)
+    return _iterate(solve_round, initial, variances, estimated, floors, pools)

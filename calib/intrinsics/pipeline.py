@@ -13,7 +13,7 @@ from calib.intrinsics.image_set import list_images
 from calib.intrinsics.model_choice import ModelChoice, choice_trigger, choose_model
 from calib.intrinsics.uncertainty import ImageMap, cross_validation, projection_uncertainty
 from calib.intrinsics.verdict import Verdict, fit_verdict
-from calib.intrinsics.zhang import ModelOptions, ZhangResult, calibrate_zhang, would_reject_a_view
+from calib.intrinsics.zhang import ModelOptions, ZhangResult, calibrate_zhang, solve_model, would_reject_a_view
 
 
 @dataclass
@@ -52,9 +52,7 @@ def solve_and_assess(views, image_size_px, options=None, working_distance_m=None
                 result = choice.solved if reusable else calibrate_zhang(
                     views, image_size_px, choice.options, initial=(result.camera_matrix, result.dist_coeffs))
     uncertainty, distance = projection_uncertainty(result, working_distance_m)
-    halves = cross_validation(
-        result, lambda half: calibrate_zhang(half, image_size_px, result.options, reject_outliers=False)
-    )
+    halves = cross_validation(result, lambda half: solve_model(half, image_size_px, result.options))
     return {"result": result, "findings": assess_data_quality(result), "verdict": fit_verdict(result),
             "model_choice": choice, "uncertainty": uncertainty, "working_distance_m": distance,
             "cross_validation": halves}

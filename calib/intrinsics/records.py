@@ -8,7 +8,7 @@ from calib import __version__
 from calib.camera_file import CAMERA_FILE_FORMAT_VERSION, camera_info_mapping
 from calib.files import dump_yaml, utc_now_iso, write_file_set
 from calib.intrinsics import zhang
-from calib.intrinsics.report import intrinsics_report_png
+from calib.intrinsics.information import views_information
 from calib.intrinsics.worst_view import explain_worst_view
 
 
@@ -32,6 +32,7 @@ def camera_file_mapping(run, camera_name="camera") -> dict:
         },
         "rms_px": result.rms_px,
         "std_devs": result.std_devs,
+        "information": views_information(result),
         "views_used": len(result.used),
         "per_view_rms_px": {f.view.name: round(f.rms_px, 5) for f in result.used},
         "rejected_views": [{"name": f.view.name, "rms_px": round(f.rms_px, 5)} for f in result.rejected],
@@ -83,8 +84,8 @@ def write_intrinsics_outputs(run, camera_path, camera_name="camera", with_report
     """Write the report and camera.yaml as one set (both appear together or neither); returns both paths.
 
     A fit that fails its verdict gets the report only (the camera path returned is None): a model known to be
-    wrong is never written where the next step would read it. `with_report=False` skips the PNG (its rendering
-    costs about as much as the calibration); the report path returned is then None.
+    wrong is never written where the next step would read it. `with_report=False` skips the PNG; the report path
+    returned is then None.
     """
     camera_path = Path(camera_path)
     mapping = camera_file_mapping(run, camera_name)
@@ -93,6 +94,8 @@ def write_intrinsics_outputs(run, camera_path, camera_name="camera", with_report
     title = f"{camera_path.name}: RMS {run.result.rms_px:.3f} px" + ("" if passed else " - FIT FAILED, not written")
     files = {}
     if with_report or not passed:
+        from calib.intrinsics.report import intrinsics_report_png  # here: --no-report never loads the drawing code
+
         files[report] = intrinsics_report_png(run, mapping["calibration"]["worst_view"] or "", title)
     if passed:
         files[camera_path] = dump_yaml(mapping).encode("utf-8")

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from calib.projection import image_grid_px, pixel_rays, project_camera_points
 
@@ -29,7 +28,6 @@ GRID_CELLS = (16, 12)
 # The two halves' camera frames are aligned on the rays within this fraction of min(width, height) of the image
 # centre (mrcal's focus region): the difference there is the model's, not the frames'.
 FOCUS_RADIUS_FRACTION = 1 / 6
-_ROTATION_STEP_RAD = 1e-6
 
 
 @dataclass(frozen=True)
@@ -115,28 +113,51 @@ def view_jacobians(result) -> tuple[list[str], list[ViewJacobian]]:
     return names, views
 
 
+@dataclass(frozen=True)
+class CovarianceBlocks:
+    """The parameter covariance of a solve in blocks, unscaled (multiply by `sigma_px`^2): `intrinsic` (k x k) of
+    the free intrinsics `names`, `couplings` (k x 6n, each used view's B D^-1 of ViewJacobian) and `pose_inverses`
+    (n x 6 x 6, each view's D^-1). The pose block of the covariance is couplings^T intrinsic couplings plus the
+    pose inverses on its diagonal; the intrinsic-pose block is -intrinsic couplings. `sigma_px` is the posterior
+    pixel sigma, sqrt(sum r^2 / (2N - P))."""
+
+    names: list
+    intrinsic: np.ndarray
+    couplings: np.ndarray
+    pose_inverses: np.ndarray
+    sigma_px: float
+
+
+def covariance_blocks(result) -> CovarianceBlocks:
+    """The covariance of the free intrinsics and every used view's (rvec, tvec) of a solve, in blocks (see
+    CovarianceBlocks): the inverse of the normal matrix with the poses eliminated view by view, never the whole
+    P x P matrix."""
+    names, views = view_jacobians(result)
+    r = np.concatenate([v.residuals for v in views])
+    dof = max(len(r) - (len(names) + 6 * len(views)), 1)
+    return CovarianceBlocks(names, np.linalg.pinv(sum(v.schur for v in views)),
+                            np.concatenate([v.coupling for v in views], axis=1),
+                            np.stack([v.pose_inverse for v in views]), float(np.sqrt(r @ r / dof)))
+
+
 def parameter_covariance(result) -> tuple[list[str], np.ndarray, float]:
     """Covariance of the free intrinsics followed by each used view's (rvec, tvec), from the solve's Jacobian.
 
     Returns (intrinsic parameter names, covariance P x P, posterior pixel sigma). Units: px for focal lengths and
-    principal point, dimensionless coefficients, radians and metres for the poses. The inverse of the normal matrix
-    is built from its blocks (the poses eliminated view by view), not by inverting the whole P x P matrix.
+    principal point, dimensionless coefficients, radians and metres for the poses. Assembled from
+    `covariance_blocks`.
     """
-    names, views = view_jacobians(result)
-    k, n = len(names), len(views)
-    intrinsic_covariance = np.linalg.pinv(sum(v.schur for v in views))
-    couplings = np.concatenate([v.coupling for v in views], axis=1)  # k x 6n
+    blocks = covariance_blocks(result)
+    k, n = len(blocks.names), len(blocks.pose_inverses)
+    intrinsic_covariance, couplings = blocks.intrinsic, blocks.couplings
     covariance = np.zeros((k + 6 * n, k + 6 * n))
     covariance[:k, :k] = intrinsic_covariance
     covariance[:k, k:] = -intrinsic_covariance @ couplings
     covariance[k:, :k] = covariance[:k, k:].T
     covariance[k:, k:] = couplings.T @ intrinsic_covariance @ couplings
-    for i, view in enumerate(views):
-        covariance[k + 6 * i : k + 6 * i + 6, k + 6 * i : k + 6 * i + 6] += view.pose_inverse
-    r = np.concatenate([v.residuals for v in views])
-    dof = max(len(r) - covariance.shape[0], 1)
-    sigma_px = float(np.sqrt(r @ r / dof))
-    return names, sigma_px**2 * covariance, sigma_px
+    for i, pose_inverse in enumerate(blocks.pose_inverses):
+        covariance[k + 6 * i : k + 6 * i + 6, k + 6 * i : k + 6 * i + 6] += pose_inverse
+    return blocks.names, blocks.sigma_px**2 * covariance, blocks.sigma_px
 
 
 def correlations(names, covariance) -> dict:
@@ -153,40 +174,39 @@ def default_working_distance_m(result) -> float:
     return float(np.median([np.linalg.norm(f.tvec_m) for f in result.used]))
 
 
-def _rotated_points_jacobian(rvec, points_board_m):
-    """d(R(rvec) p)/d rvec for each point p (N x 3 x 3), by central differences of the rotation vector."""
-    columns = []
-    for axis in range(3):
-        step = np.zeros(3)
-        step[axis] = _ROTATION_STEP_RAD
-        plus = Rotation.from_rotvec(rvec + step).apply(points_board_m)
-        minus = Rotation.from_rotvec(rvec - step).apply(points_board_m)
-        columns.append((plus - minus) / (2 * _ROTATION_STEP_RAD))
-    return np.stack(columns, axis=2)
+def _rotations_and_jacobians(rvecs) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation matrices (n x 3 x 3) of rotation vectors (n x 3, rad) and their derivatives, n x 3 x 3 x 3 with
+    [v, k] = dR_v / d rvec_k (cv2.Rodrigues, analytic)."""
+    rotations, jacobians = zip(*(cv2.Rodrigues(np.asarray(r, dtype=np.float64).reshape(3, 1)) for r in rvecs))
+    return np.stack(rotations), np.stack(jacobians).reshape(-1, 3, 3, 3)
 
 
 def projection_uncertainty(result, working_distance_m=None, cells=GRID_CELLS) -> tuple[ImageMap, float]:
     """1-sigma (px, worst direction) of projecting a point at `working_distance_m` (metres along the optical axis;
     default: the median board distance), over a grid of the image. Returns the map and the distance used."""
     distance = working_distance_m or default_working_distance_m(result)
-    names, covariance, _ = parameter_covariance(result)
-    k = len(names)
+    blocks = covariance_blocks(result)
     grid = image_grid_px(result.image_size_px, cells)
     points_cam = pixel_rays(grid.reshape(-1, 2), result.camera_matrix, result.dist_coeffs) * distance
     _, jacobian = cv2.projectPoints(points_cam, np.zeros(3), np.zeros(3), result.camera_matrix, result.dist_coeffs)
-    m = len(points_cam)
+    m, k = len(points_cam), len(blocks.names)
     _, intrinsic = _intrinsic_columns(jacobian, result)
     d_pixel_d_point = jacobian[:, 3:6].reshape(m, 2, 3)  # d q / d tvec = d q / d p at rvec = 0
-    gradient = np.zeros((m, 2, covariance.shape[0]))
-    gradient[:, :, :k] = intrinsic.reshape(m, 2, k)
     fits = result.used
-    for i, fit in enumerate(fits):
-        R = Rotation.from_rotvec(fit.rvec)
-        points_board = R.inv().apply(points_cam - fit.tvec_m)
-        d_point = np.concatenate([_rotated_points_jacobian(fit.rvec, points_board),
-                                  np.broadcast_to(np.eye(3), (m, 3, 3))], axis=2) / len(fits)
-        gradient[:, :, k + 6 * i : k + 6 * i + 6] = d_pixel_d_point @ d_point
-    pixel_cov = gradient @ covariance @ gradient.transpose(0, 2, 1)
+    n = len(fits)
+    R, dR = _rotations_and_jacobians([f.rvec for f in fits])
+    points_board = (points_cam[None] - np.stack([f.tvec_m for f in fits])[:, None]) @ R  # R^T (p - t), n x m x 3
+    # d (R p) / d rvec_k = dR_k p: n x (k, i) x m, then m x n x i x k
+    d_point_d_rvec = (dR.reshape(n, 9, 3) @ points_board.transpose(0, 2, 1)).reshape(n, 3, 3, m).transpose(3, 0, 2, 1)
+    d_pixel_d_rvec = d_pixel_d_point[:, None] @ d_point_d_rvec
+    d_pixel_d_tvec = np.broadcast_to(d_pixel_d_point[:, None], (m, n, 2, 3))
+    d_pixel_d_pose = np.concatenate([d_pixel_d_rvec, d_pixel_d_tvec], axis=3) / n  # G_v per view, m x n x 2 x 6
+    # G cov G^T by blocks, with G = (G_intr, G_1 ... G_n):
+    # (G_intr - G_poses couplings^T) intrinsic (...)^T + sum over the views of G_v D_v^-1 G_v^T, times sigma^2
+    all_poses = d_pixel_d_pose.transpose(0, 2, 1, 3).reshape(m, 2, 6 * n)
+    reduced = intrinsic.reshape(m, 2, k) - all_poses @ blocks.couplings.T
+    own_poses = (d_pixel_d_pose @ blocks.pose_inverses @ d_pixel_d_pose.transpose(0, 1, 3, 2)).sum(axis=1)
+    pixel_cov = blocks.sigma_px**2 * (reduced @ blocks.intrinsic @ reduced.transpose(0, 2, 1) + own_poses)
     worst = np.sqrt(np.maximum(np.linalg.eigvalsh(pixel_cov)[:, -1], 0.0))
     return ImageMap(grid, worst.reshape(cells[1], cells[0])), distance
 
@@ -204,15 +224,22 @@ def _unit(rays):
     return rays / np.linalg.norm(rays, axis=1, keepdims=True)
 
 
+def _aligning_rotation(targets, sources) -> np.ndarray:
+    """The rotation R (3 x 3) minimising sum |target - R source|^2 over pairs of unit vectors (N x 3 each): Kabsch's
+    solution, the SVD of the vectors' correlation with the sign fixed so that R is proper."""
+    u, _, vt = np.linalg.svd(targets.T @ sources)
+    return u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
+
+
 def projection_difference(model_a, model_b, image_size_px, cells=GRID_CELLS) -> ImageMap:
     """|q_b - q| over an image grid: each pixel q unprojected through model a, turned by the rotation that best
     aligns a's rays with b's near the image centre (see FOCUS_RADIUS_FRACTION), and projected through model b
     (models are (K, dist) pairs; px)."""
     grid = image_grid_px(image_size_px, cells).reshape(-1, 2)
     focus = _focus_pixels(image_size_px)
-    R_b_a, _ = Rotation.align_vectors(_unit(pixel_rays(focus, *model_b)), _unit(pixel_rays(focus, *model_a)))
+    R_b_a = _aligning_rotation(_unit(pixel_rays(focus, *model_b)), _unit(pixel_rays(focus, *model_a)))
     rays_a = pixel_rays(grid, *model_a)
-    reprojected = project_camera_points(R_b_a.apply(rays_a), *model_b)
+    reprojected = project_camera_points(rays_a @ R_b_a.T, *model_b)
     return ImageMap(grid.reshape(cells[1], cells[0], 2),
                     np.linalg.norm(reprojected - grid, axis=1).reshape(cells[1], cells[0]))
 
@@ -225,12 +252,12 @@ def split_halves(fits):
 
 def cross_validation(result, solve, cells=GRID_CELLS) -> ImageMap | None:
     """Projection difference (px) between models solved on two disjoint halves of the used views; `solve(views)`
-    returns a ZhangResult with the same model options. None when a half is too small to solve."""
+    returns the model (K, dist) with the same model options (e.g. `calib.intrinsics.zhang.solve_model`). None when
+    a half is too small to solve."""
     from calib.intrinsics.zhang import MIN_VIEWS, concurrently
 
     first, second = split_halves(result.used)
     if min(len(first), len(second)) < MIN_VIEWS:
         return None
     a, b = concurrently(solve, (first, second))
-    return projection_difference((a.camera_matrix, a.dist_coeffs), (b.camera_matrix, b.dist_coeffs),
-                                 result.image_size_px, cells)
+    return projection_difference(a, b, result.image_size_px, cells)

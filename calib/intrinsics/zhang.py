@@ -109,19 +109,35 @@ def _initial_guess(initial, options):
     return np.array(K, dtype=np.float64), guess, cv2.CALIB_USE_INTRINSIC_GUESS
 
 
-def _solve(views, image_size_px, options, initial=None):
+_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 30, 1e-7)
+
+
+def _opencv_calibration(calibrate, views, image_size_px, options, initial):
+    """Call an OpenCV calibration function (calibrateCamera or calibrateCameraExtended: the same Levenberg-Marquardt
+    solve, the latter also returning 1-sigma values) on the views, with the options' flags and our criteria."""
     object_points = [v.object_points_m.astype(np.float32) for v in views]
     image_points = [v.image_points_px.astype(np.float32).reshape(-1, 1, 2) for v in views]
-    criteria = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 30, 1e-7)
     K0, dist0, guess_flag = _initial_guess(initial, options)
     try:
-        rms, K, dist, rvecs, tvecs, std_intr, _std_extr, per_view = cv2.calibrateCameraExtended(
-            object_points, image_points, tuple(image_size_px), K0, dist0, flags=options.flags() | guess_flag,
-            criteria=criteria,
-        )
+        return calibrate(object_points, image_points, tuple(image_size_px), K0, dist0,
+                         flags=options.flags() | guess_flag, criteria=_CRITERIA)
     except cv2.error as exc:
         raise InputError(f"OpenCV could not calibrate these views: {str(exc).strip().splitlines()[-1]}") from None
+
+
+def _solve(views, image_size_px, options, initial=None):
+    rms, K, dist, rvecs, tvecs, std_intr, _std_extr, per_view = _opencv_calibration(
+        cv2.calibrateCameraExtended, views, image_size_px, options, initial)
     return rms, K, dist.ravel()[: options.coefficient_count], rvecs, tvecs, std_intr.ravel(), per_view.ravel()
+
+
+def solve_model(views, image_size_px, options=ModelOptions()) -> tuple[np.ndarray, np.ndarray]:
+    """The camera model (K 3 x 3 px, distortion coefficients) solved on all `views`, no view rejected: the same
+    solve as calibrate_zhang's, bit for bit, without the 1-sigma values and per-view fits it adds (a third of its
+    time on 24 views, three quarters on 100). For refits whose model alone is used, such as the cross-validation
+    halves."""
+    _, K, dist, *_ = _opencv_calibration(cv2.calibrateCamera, views, image_size_px, options, None)
+    return K, dist.ravel()[: options.coefficient_count]
 
 
 def _fit_view(view, K, dist, rvec, tvec) -> ViewFit:
