@@ -64,10 +64,18 @@ def calibrated_cell(tmp_path_factory, sample_camera_file):
     return camera, handeye
 
 
+def copy_calibration(camera, handeye, folder):
+    """Copy a calibration into folder as camera.yaml and handeye.yaml, with the camera model refined beside the
+    hand-eye file when there is one; returns the two copies' paths."""
+    copies = (folder / "camera.yaml", folder / "handeye.yaml")
+    shutil.copy(camera, copies[0])
+    shutil.copy(handeye, copies[1])
+    for refined in handeye.parent.glob("*.refined.yaml"):
+        shutil.copy(refined, folder / refined.name)
+    return copies
+
+
 @pytest.fixture()
 def cell_copy(tmp_path, calibrated_cell):
     """A private copy of the calibrated cell's files: (camera.yaml, handeye.yaml)."""
-    camera, handeye = (tmp_path / "camera.yaml", tmp_path / "handeye.yaml")
-    shutil.copy(calibrated_cell[0], camera)
-    shutil.copy(calibrated_cell[1], handeye)
-    return camera, handeye
+    return copy_calibration(*calibrated_cell, tmp_path)

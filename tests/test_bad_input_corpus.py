@@ -24,6 +24,7 @@ import yaml
 import cli
 from calib.files import dump_yaml
 from conftest import SAMPLE_BOARDS
+from handeye_fixtures import copy_calibration
 
 HANDEYE = SAMPLE_BOARDS / "handeye"
 TUBE_SCENES = Path(__file__).resolve().parent.parent / "data" / "tube_scenes"
@@ -397,8 +398,7 @@ CASES = _cases()
 def calibrated_files(bad_files, calibrated_cell):
     """@camera.yaml / @handeye.yaml: a real calibrated pair beside the bad files."""
     camera, handeye = calibrated_cell
-    shutil.copy(camera, bad_files / "camera.yaml")
-    shutil.copy(handeye, bad_files / "handeye.yaml")
+    copy_calibration(camera, handeye, bad_files)
     for name, (key, index, value) in CAMERA_VARIANTS.items():  # models no lens has, see calib.camera_plausibility
         mapping = yaml.safe_load(camera.read_text())
         mapping[key]["data"][index] = value

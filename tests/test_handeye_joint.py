@@ -176,3 +176,26 @@ def test_real_sets_are_unchanged(tmp_path):
         print(f"{name}: intrinsics decision {default.intrinsics_decision}, "
               f"max |X difference| {np.abs(default.X - fixed.X).max():.1e}")
         assert default.intrinsics_decision is None and np.abs(default.X - fixed.X).max() < 1e-12
+
+
+def test_commands_that_read_the_chain_take_its_refined_camera_file(default_run, cell, tmp_path):
+    """Given the camera file the hand-eye solve refined, validate, the gate, the pick and locate-tubes use the
+    refined model beside handeye.yaml, with which T_ee_cam was solved; a refined file that was changed is refused."""
+    import shutil
+
+    from calib.errors import InputError
+    from calib.handeye.handeye_file import read_handeye_file
+
+    folder, _ = cell
+    out, mapping, _ = default_run
+    handeye = read_handeye_file(out)
+    refined = out.parent / mapping["intrinsics_refinement"]["refined_camera_file"]["file"]
+    assert handeye.camera_file(folder / "camera.yaml") == refined
+    assert handeye.camera_file(refined) == refined
+    assert handeye.solved_with(sha256_file(folder / "camera.yaml")) and handeye.solved_with(sha256_file(refined))
+    assert not handeye.solved_with("0" * 64)
+    copy = tmp_path / "copy"
+    shutil.copytree(out.parent, copy)
+    (copy / refined.name).write_text((copy / refined.name).read_text().replace("camera_name", "camera_name_"))
+    with pytest.raises(InputError, match="missing or changed"):
+        read_handeye_file(copy / out.name).camera_file(folder / "camera.yaml")

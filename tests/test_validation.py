@@ -82,7 +82,7 @@ def test_images_of_another_resolution(cell_copy, tmp_path):
     proc = run_cli("validate", "--intrinsics", camera, "--handeye", handeye, "--poses",
                    VALIDATION / "ok" / "poses.yaml", "--images", images)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert "camera.yaml" in proc.stderr and "1280x960" in proc.stderr
+    assert ("camera.yaml:" in proc.stderr or "camera.refined.yaml:" in proc.stderr) and "1280x960" in proc.stderr
     assert not handeye.with_name("verification.yaml").exists()
 
 

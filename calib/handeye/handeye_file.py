@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -30,6 +31,29 @@ class HandEyeCalibration:
     sha256: str
     path: str
     training_images: dict = field(default_factory=dict)
+    refined_camera: dict | None = None  # {file, sha256} of the camera model refined with the chain, beside the file
+
+    def camera_file(self, camera_path) -> Path:
+        """The camera file that belongs with this chain: when the hand-eye solve refined the intrinsics of
+        camera_path (the file it was solved with), the refined model written beside the hand-eye file; else
+        camera_path itself. InputError when that refined model is missing or was changed."""
+        if self.refined_camera is None or not self.intrinsics_sha256:
+            return Path(camera_path)
+        given = sha256_file(camera_path) if Path(camera_path).is_file() else None
+        if given != self.intrinsics_sha256:
+            return Path(camera_path)
+        refined = Path(self.path).parent / str(self.refined_camera.get("file", ""))
+        if not refined.is_file() or sha256_file(refined) != self.refined_camera.get("sha256"):
+            raise InputError(f"this hand-eye solve refined the intrinsics of {camera_path}; its refined model "
+                             f"{refined.name} is missing or changed beside it (give it as the intrinsics)", self.path)
+        return refined
+
+    def solved_with(self, camera_sha256: str) -> bool:
+        """Whether a camera file's sha256 is the intrinsics this chain was solved with, or their refined model."""
+        if not self.intrinsics_sha256:
+            return True
+        refined = (self.refined_camera or {}).get("sha256")
+        return camera_sha256 in (self.intrinsics_sha256, refined)
 
 
 def _transform(data, key, path) -> np.ndarray:
@@ -64,8 +88,11 @@ def read_handeye_file(path) -> HandEyeCalibration:
     intrinsics = data.get("intrinsics") if isinstance(data.get("intrinsics"), dict) else {}
     inputs = data.get("inputs_sha256") if isinstance(data.get("inputs_sha256"), dict) else {}
     training = inputs.get("images") if isinstance(inputs.get("images"), dict) else {}
+    refinement = data.get("intrinsics_refinement") if isinstance(data.get("intrinsics_refinement"), dict) else {}
+    refined = refinement.get("refined_camera_file") if isinstance(refinement.get("refined_camera_file"), dict) \
+        else None
     return HandEyeCalibration(
         setup, _transform(data, names.x, path), _transform(data, names.y, path), board_from_description(board, path),
         intrinsics.get("sha256"), sigma_t, sigma_r, sha256_file(path), str(path),
-        {str(name): str(digest) for name, digest in training.items()},
+        {str(name): str(digest) for name, digest in training.items()}, refined,
     )

@@ -68,9 +68,13 @@ def read_record(record_path) -> dict:
 
 
 def require_verified(camera_path, handeye_path, record_path=None, max_age_s=DEFAULT_SHIFT_S, now=None):
-    """Return a `VerifiedChain` for these calibration files, or raise GateRefused with the reason."""
+    """Return a `VerifiedChain` for these calibration files, or raise GateRefused with the reason. The camera
+    file is the one that belongs with the hand-eye file (its refined model, when the hand-eye solve refined
+    camera_path's intrinsics)."""
     record_path = Path(record_path) if record_path else default_record_path(handeye_path)
     record = read_record(record_path)
+    if Path(handeye_path).is_file() and Path(camera_path).is_file():  # the chain's own camera file
+        camera_path = read_handeye_file(handeye_path).camera_file(camera_path)
     if record["verdict"] != "pass":
         raise GateRefused("failed", f"{record_path}: the last verification failed: {record.get('diagnosis', '')}")
     for role, path in (("intrinsics", camera_path), ("handeye", handeye_path)):

@@ -42,9 +42,10 @@ def run_verification(kind, camera_path, handeye_path, poses_path, images, board=
     they raise CheckFailed before anything is written, or with `allow_training_views` are checked with a warning.
     """
     record_path = check_output_file(record_path or default_record_path(handeye_path), "--out")
-    camera = read_camera_file(camera_path)
     handeye = read_handeye_file(handeye_path)
-    if handeye.intrinsics_sha256 and handeye.intrinsics_sha256 != camera.source_sha256:
+    camera_path = handeye.camera_file(camera_path)
+    camera = read_camera_file(camera_path)
+    if not handeye.solved_with(camera.source_sha256):
         raise InputError("this hand-eye file was solved with another intrinsics file (sha256 differs)", handeye_path)
     board = board or handeye.board
     robot = read_robot_poses(poses_path)

@@ -125,7 +125,7 @@ def open_session(request: PickRequest) -> PickSession:
         layout.destination.check_slot(*request.place)
     method = completion_method(request.method)
     chain = check_gate(request)
-    intrinsics = read_intrinsics(request.intrinsics)
+    intrinsics = read_intrinsics(chain.camera.source_path)  # the chain's own camera model (refined with it)
     opened = []
     try:
         link = RobotLink(request.robot_host, timeout_s=request.connect_timeout_s).connect()
