@@ -11,7 +11,6 @@ expected, an unwritable place, a symlink loop, a FIFO; images get tiny, huge, co
 from __future__ import annotations
 
 import os
-import shutil
 import zlib
 from dataclasses import dataclass
 from pathlib import Path

@@ -255,7 +255,7 @@ def test_kalibr_export_states_the_error_of_dropping_k3(sample_camera, tmp_path, 
     assert code == 0, err
     stated_px = float(re.search(r"up to ([0-9.]+) px", stdout).group(1))
     assert stated_px == refused_px > 0.1
-    assert out.read_text().startswith(f"# radtan: dropping k3")
+    assert out.read_text().startswith("# radtan: dropping k3")
     cam0 = yaml.safe_load(out.read_text())["cam0"]
     assert cam0["distortion_model"] == "radtan" and len(cam0["distortion_coeffs"]) == 4
     # the stated shift is what the file does: measured independently on a finer grid, it is no larger than stated

@@ -4,7 +4,6 @@ world ports): its refusal paths, each one clear line and exit code 1, and what i
 from __future__ import annotations
 
 import datetime as dt
-import json
 import threading
 import time
 
