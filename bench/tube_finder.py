@@ -121,9 +121,11 @@ def single_view_bound(folder: Path, count: int) -> None:
           f"{np.percentile(errors_mm, 95):.1f} (goal: median 3, p95 6)")
 
 
-def views_benchmark(folder: Path, views: int, count: int, sources: list[str], fit_sigma: bool = False) -> None:
+def views_benchmark(folder: Path, views: int, count: int, sources: list[str], fit_sigma: bool = False,
+                    learned_model: Path | None = None) -> None:
     """The multi-view table and calibration curves (see the module docstring); with fit_sigma, the fusion's own
-    covariance is measured and its per-source, per-K sigma scales are written to the shipped file."""
+    covariance is measured and its per-source, per-K sigma scales are written to the shipped file; learned_model
+    (.onnx) replaces the shipped cue model."""
     import tempfile
 
     from calib.handeye.handeye_file import read_handeye_file
@@ -139,7 +141,7 @@ def views_benchmark(folder: Path, views: int, count: int, sources: list[str], fi
     print(f"hand-eye from our pipeline: 1-sigma {1e3 * sigma[0]:.3f} mm, {np.degrees(sigma[1]):.4f} deg (its "
           f"error against the truth: {1e3 * errors['translation_error_m']:.3f} mm, "
           f"{np.degrees(errors['rotation_error_rad']):.4f} deg)")
-    methods = build_methods()
+    methods = build_methods(learned_model=learned_model)
     chosen = {name: methods[f"ours-{name}"] for name in sources}
     start = time.perf_counter()
     results = evaluate_views(folder, chosen, T_EE_CAM_TRUE, sigma, views, count,
@@ -180,12 +182,15 @@ def main() -> int:
     parser.add_argument("--colour", action="store_true", help="also run the finder with the colour rim check")
     parser.add_argument("--views", type=int, help="measure the multi-view fusion with 1..K views instead")
     parser.add_argument("--sources", default="learned,geometric,oracle", help="cue sources of --views")
+    parser.add_argument("--learned-model", type=Path, help="with --views: a candidate cue model (.onnx) instead of "
+                        "the shipped one")
     parser.add_argument("--fit-sigma", action="store_true", help="with --views: fit the per-source sigma scales on "
                         "--scenes (tuning scenes only) and write data/tube_finder/sigma_scale.yaml")
     args = parser.parse_args()
     print(f"load average {load_average(1)}")
     if args.views:
-        views_benchmark(args.scenes, args.views, args.count, args.sources.split(","), args.fit_sigma)
+        views_benchmark(args.scenes, args.views, args.count, args.sources.split(","), args.fit_sigma,
+                        args.learned_model)
         return 0
     if args.fit:
         fit(args.fit, args.fit_count)

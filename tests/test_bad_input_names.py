@@ -149,7 +149,8 @@ def test_handeye_skips_a_resource_fork_and_writes_no_report_with_no_report(tmp_p
     assert code == 0, err
     assert "skipped ._view_00.png: hidden file" in stdout
     assert "views used: 18," in stdout
-    assert sorted(p.name for p in out.parent.iterdir()) == ["handeye.yaml"]
+    assert not list(out.parent.glob("*.png")), "--no-report writes no report"
+    assert {p.name for p in out.parent.iterdir()} <= {"handeye.yaml", "camera.refined.yaml"}
     assert f"wrote {out}\n" in stdout
     lines = stdout.splitlines()
     header = next(line for line in lines if line.startswith("method "))

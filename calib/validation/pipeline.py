@@ -42,9 +42,11 @@ def run_verification(kind, camera_path, handeye_path, poses_path, images, board=
     they raise CheckFailed before anything is written, or with `allow_training_views` are checked with a warning.
     """
     record_path = check_output_file(record_path or default_record_path(handeye_path), "--out")
-    handeye = read_handeye_file(handeye_path)
-    camera_path = handeye.camera_file(camera_path)
     camera = read_camera_file(camera_path)
+    handeye = read_handeye_file(handeye_path)
+    chain_camera = handeye.camera_file(camera_path)
+    if chain_camera != Path(camera_path):  # the model refined with the chain
+        camera_path, camera = chain_camera, read_camera_file(chain_camera)
     if not handeye.solved_with(camera.source_sha256):
         raise InputError("this hand-eye file was solved with another intrinsics file (sha256 differs)", handeye_path)
     board = board or handeye.board

@@ -165,8 +165,11 @@ def read_views(frames_dir, intrinsics_path, handeye_path) -> list[tuple[View, Rg
     if not isinstance(robot, str) or robot not in NOMINAL_MODELS:
         raise InputError(f"robot must be one of {', '.join(NOMINAL_MODELS)}, got {robot!r}", frames_path)
     kinematics = URKinematics(NOMINAL_MODELS[robot])  # no TCP offset: forward() is the flange pose
+    intrinsics, distortion = read_camera(intrinsics_path)
     handeye = read_handeye_file(handeye_path)
-    intrinsics, distortion = read_camera(handeye.camera_file(intrinsics_path))
+    chain_camera = handeye.camera_file(intrinsics_path)
+    if chain_camera != Path(intrinsics_path):  # the model refined with the chain
+        intrinsics, distortion = read_camera(chain_camera)
     if handeye.setup != "eye-in-hand":
         raise InputError(f"recorded views need an eye-in-hand calibration, this one is {handeye.setup}",
                          handeye_path)
