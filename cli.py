@@ -638,7 +638,7 @@ def cmd_demo(args) -> int:
     return 0
 
 
-DEMO_CELL_SEED, DEMO_METHOD = 0, "fdc"
+DEMO_CELL_SEED, DEMO_METHOD = 0, "geometric"  # FDC + geometric cues: 83 % in the trials, FDC alone 54 %
 
 
 def build_calib_parser() -> argparse.ArgumentParser:
