@@ -107,8 +107,9 @@ def _intrinsics_outputs(out: Path, reference: Path) -> bool:
 
 
 def _handeye_outputs(out: Path, reference: Path) -> bool:
-    """handeye.yaml (the reference's X), or nothing."""
-    if not _all_or_none(out, ("handeye.yaml",)):
+    """handeye.yaml (the reference's X) with the camera model refined beside it when the reference run wrote one,
+    or nothing."""
+    if not _all_or_none(out, [f.name for f in _files(reference)]):
         return False
     assert np.allclose(read_handeye_file(out / "handeye.yaml").X, read_handeye_file(reference / "handeye.yaml").X)
     return True
