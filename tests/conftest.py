@@ -36,15 +36,20 @@ def run_cli(*args, timeout=240, cwd=None, script="calib") -> subprocess.Complete
     )
 
 
-def assert_clean_input_error(proc: subprocess.CompletedProcess, *fragments: str) -> str:
+def assert_one_error_line(code, stderr: str, *fragments: str, stdout: str = "") -> str:
     """Check a bad-input exit: code 2, one line on stderr naming every fragment, no traceback. Returns the line."""
-    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
-    assert "Traceback" not in proc.stderr
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
+    assert code == 2, (code, stdout[-300:], stderr)
+    assert "Traceback" not in stderr
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, stderr
     for fragment in fragments:
         assert fragment in lines[0], (fragment, lines[0])
     return lines[0]
+
+
+def assert_clean_input_error(proc: subprocess.CompletedProcess, *fragments: str) -> str:
+    """assert_one_error_line for a finished subprocess."""
+    return assert_one_error_line(proc.returncode, proc.stderr, *fragments, stdout=proc.stdout)
 
 
 @contextmanager

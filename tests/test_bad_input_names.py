@@ -17,7 +17,7 @@ from calib.camera_file import camera_info_mapping
 from calib.files import dump_yaml
 from calib.intrinsics.image_set import find_images
 from calib.transforms import nested_list
-from conftest import SAMPLE_BOARDS, bounded
+from conftest import SAMPLE_BOARDS, assert_one_error_line, bounded
 from grasp.tubes.recorded_views import RecordedView, write_views
 
 INTRINSICS = SAMPLE_BOARDS / "intrinsics"
@@ -37,17 +37,6 @@ def run(script: str, argv, capsys) -> tuple[int, str, str]:
         code = exit_.code
     captured = capsys.readouterr()
     return code, captured.out, captured.err
-
-
-def one_error_line(code, err, *fragments) -> str:
-    """Assert exit 2 and exactly one line on stderr holding every fragment, no traceback; returns the line."""
-    assert code == 2, err
-    assert "Traceback" not in err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1, err
-    for fragment in fragments:
-        assert fragment in lines[0], (fragment, lines[0])
-    return lines[0]
 
 
 def copy_views(folder, count=12, source=INTRINSICS):
@@ -87,7 +76,7 @@ def test_a_folder_of_only_odd_files_names_them_in_one_line(tmp_path, capsys):
     with bounded(FIFO_SECONDS):
         code, _, err = run("calib", ["intrinsics", "--images", folder, "--out", tmp_path / "out" / "camera.yaml"],
                            capsys)
-    one_error_line(code, err, "no images", "skipped ._view_00.png: hidden file", "fifo.png", "symlink loop")
+    assert_one_error_line(code, err, "no images", "skipped ._view_00.png: hidden file", "fifo.png", "symlink loop")
     assert not (tmp_path / "out").exists()
 
 
@@ -112,15 +101,15 @@ def test_intrinsics_reads_a_name_that_is_not_utf8_and_skips_the_odd_files(tmp_pa
 def test_a_name_too_long_is_one_line(tmp_path, capsys):
     too_long = tmp_path / LONG_NAME
     code, _, err = run("calib", ["intrinsics", "--images", too_long, "--out", tmp_path / "camera.yaml"], capsys)
-    one_error_line(code, err, "file name too long", "300 bytes", "255")
+    assert_one_error_line(code, err, "file name too long", "300 bytes", "255")
     code, _, err = run("calib", ["handeye", "--poses", too_long.with_suffix(".yaml"), "--camera-poses",
                                  HANDEYE / "poses.yaml", "--out", tmp_path / "handeye.yaml"], capsys)
-    one_error_line(code, err, "pose file", "file name too long")
+    assert_one_error_line(code, err, "pose file", "file name too long")
     code, _, err = run("calib", ["intrinsics", "--images", INTRINSICS, "--out", too_long], capsys)
-    one_error_line(code, err, "--out", "file name too long")
+    assert_one_error_line(code, err, "--out", "file name too long")
     # any other place a name is first used (here a data set folder) gives the same one line
     code, _, err = run("grasp", ["eval-depth", "--dataset", too_long], capsys)
-    one_error_line(code, err, LONG_NAME, "file name too long (300 bytes")
+    assert_one_error_line(code, err, LONG_NAME, "file name too long (300 bytes")
 
 
 def test_a_3_gb_image_with_a_valid_header_is_refused_before_it_is_read(tmp_path, capsys):
@@ -130,9 +119,9 @@ def test_a_3_gb_image_with_a_valid_header_is_refused_before_it_is_read(tmp_path,
     with open(huge, "r+b") as stream:
         stream.truncate(3 * 2**30)  # sparse: the header is a real 640x480 PNG's, the rest holes
     code, _, err = run("calib", ["intrinsics", "--images", folder, "--out", tmp_path / "out" / "camera.yaml"], capsys)
-    one_error_line(code, err, "view_01.png", "3072 MiB", "200 MiB limit")
+    assert_one_error_line(code, err, "view_01.png", "3072 MiB", "200 MiB limit")
     code, _, err = run("grasp", ["tube-top", "--depth", huge, "--intrinsics", tmp_path / "none.yaml"], capsys)
-    one_error_line(code, err, "view_01.png", "depth image file is 3072 MiB")
+    assert_one_error_line(code, err, "view_01.png", "depth image file is 3072 MiB")
 
 
 def test_handeye_skips_a_resource_fork_and_writes_no_report_with_no_report(tmp_path, capsys):
@@ -209,7 +198,7 @@ def test_locate_tubes_refuses_a_listed_frame_that_is_no_file(kind, fragment, tmp
     with bounded(FIFO_SECONDS):
         code, _, err = run("grasp", ["locate-tubes", "--frames", folder, "--intrinsics", camera, "--handeye",
                                      handeye, "--method", "geometric"], capsys)
-    one_error_line(code, err, "b.png", fragment)
+    assert_one_error_line(code, err, "b.png", fragment)
 
 
 def test_locate_tubes_names_a_frame_name_too_long(tmp_path, capsys):
@@ -219,4 +208,4 @@ def test_locate_tubes_names_a_frame_name_too_long(tmp_path, capsys):
     (folder / "frames.yaml").write_text(dump_yaml(frames))
     code, _, err = run("grasp", ["locate-tubes", "--frames", folder, "--intrinsics", camera, "--handeye", handeye,
                                  "--method", "geometric"], capsys)
-    one_error_line(code, err, "file name too long (300 bytes")
+    assert_one_error_line(code, err, "file name too long (300 bytes")

@@ -17,7 +17,7 @@ import yaml
 import cli
 from calib.arg_types import image_size, output_file, output_folder
 from calib.files import dump_yaml
-from conftest import REPO, SAMPLE_BOARDS
+from conftest import REPO, SAMPLE_BOARDS, assert_one_error_line
 from sim.cell.world import draw_world
 
 HANDEYE = SAMPLE_BOARDS / "handeye"
@@ -35,13 +35,8 @@ def _run(entry, argv, capsys):
 
 
 def _assert_refused(code, captured, *fragments) -> str:
-    assert code == 2, (code, captured.out[-300:], captured.err)
-    assert "Traceback" not in captured.err
-    lines = [line for line in captured.err.splitlines() if line.strip()]
-    assert len(lines) == 1, captured.err
-    for fragment in fragments:
-        assert fragment in lines[0], (fragment, lines[0])
-    return lines[0]
+    """assert_one_error_line on what capsys captured."""
+    return assert_one_error_line(code, captured.err, *fragments, stdout=captured.out)
 
 
 def _subcommands(parser) -> dict:

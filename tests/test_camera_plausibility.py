@@ -19,7 +19,7 @@ from calib.camera_file import read_camera_file
 from calib.camera_plausibility import check_camera_model
 from calib.errors import InputError
 from calib.files import dump_yaml
-from conftest import REPO, SAMPLE_BOARDS, shared_data
+from conftest import REPO, SAMPLE_BOARDS, assert_one_error_line, shared_data
 from grasp.depth.camera import read_intrinsics
 from grasp.depth.images import read_depth, write_exr
 
@@ -80,14 +80,9 @@ def _run(entry, argv, capsys):
     return code, capsys.readouterr()
 
 
-def _assert_refused(code, captured, *fragments):
-    assert code == 2, (code, captured.out[-300:], captured.err)
-    assert "Traceback" not in captured.err
-    lines = [line for line in captured.err.splitlines() if line.strip()]
-    assert len(lines) == 1, captured.err
-    for fragment in fragments:
-        assert fragment in lines[0], (fragment, lines[0])
-    return lines[0]
+def _assert_refused(code, captured, *fragments) -> str:
+    """assert_one_error_line on what capsys captured."""
+    return assert_one_error_line(code, captured.err, *fragments, stdout=captured.out)
 
 
 @pytest.mark.parametrize("name, field", [(name, field) for name, _, field in VARIANTS])

@@ -25,8 +25,8 @@ from scipy.spatial.transform import Rotation
 import cli
 from calib.files import dump_yaml
 from calib.handeye.pose_file import read_robot_poses
-from conftest import SAMPLE_BOARDS
-from test_bad_input_names import one_error_line, run
+from conftest import SAMPLE_BOARDS, assert_one_error_line
+from test_bad_input_names import run
 
 REPO = Path(__file__).resolve().parent.parent
 HANDEYE = SAMPLE_BOARDS / "handeye"
@@ -70,7 +70,7 @@ def test_identical_poses_say_the_robot_did_not_move(robot_poses, sample_camera, 
     first = next(iter(robot_poses.values()))
     poses = write_tcp_poses(tmp_path / "same.yaml", {name: first for name in robot_poses})
     code, _, err = handeye(poses, sample_camera, tmp_path, capsys)
-    line = one_error_line(code, err, "same.yaml", "robot poses are identical for 18 of the 18 views",
+    line = assert_one_error_line(code, err, "same.yaml", "robot poses are identical for 18 of the 18 views",
                           "did not move between views")
     assert "usable view" not in line
 
@@ -79,12 +79,12 @@ def test_roll_pitch_yaw_in_a_rotation_vector_is_named(robot_poses, sample_camera
     rpy = write_tcp_poses(tmp_path / "rpy.yaml", robot_poses,
                           rotation=lambda T: Rotation.from_matrix(T[:3, :3]).as_euler("xyz"))
     code, _, err = handeye(rpy, sample_camera, tmp_path, capsys)
-    line = one_error_line(code, err, "rpy.yaml", "more than pi", "roll, pitch, yaw")
+    line = assert_one_error_line(code, err, "rpy.yaml", "more than pi", "roll, pitch, yaw")
     assert "usable view" not in line
     degrees = write_tcp_poses(tmp_path / "deg.yaml", robot_poses,
                               rotation=lambda T: Rotation.from_matrix(T[:3, :3]).as_euler("xyz", degrees=True))
     code, _, err = handeye(degrees, sample_camera, tmp_path, capsys)
-    one_error_line(code, err, "deg.yaml", "looks like degrees: give radians")
+    assert_one_error_line(code, err, "deg.yaml", "looks like degrees: give radians")
 
 
 @pytest.mark.parametrize("text, fragments", [
@@ -99,18 +99,18 @@ def test_a_pose_without_image_names_the_entry_and_the_key(text, fragments, tmp_p
     poses.write_text(text)
     code, _, err = run("calib", ["handeye", "--poses", poses, "--camera-poses", POSES, "--out",
                                  tmp_path / "h.yaml"], capsys)
-    line = one_error_line(code, err, "poses.yaml", *fragments)
+    line = assert_one_error_line(code, err, "poses.yaml", *fragments)
     assert "non-empty list" not in line
 
 
 def test_an_absurd_translation_is_not_called_millimetres(robot_poses, sample_camera, tmp_path, capsys):
     poses = write_tcp_poses(tmp_path / "huge.yaml", robot_poses, translation=lambda T: [1e300, 0.0, 0.0])
     code, _, err = handeye(poses, sample_camera, tmp_path, capsys)
-    line = one_error_line(code, err, "huge.yaml", "is absurd", "1e+300")
+    line = assert_one_error_line(code, err, "huge.yaml", "is absurd", "1e+300")
     assert "looks like millimetres" not in line
     mm = write_tcp_poses(tmp_path / "mm.yaml", robot_poses, translation=lambda T: T[:3, 3] * 1000)
     code, _, err = handeye(mm, sample_camera, tmp_path, capsys)
-    one_error_line(code, err, "mm.yaml", "looks like millimetres")  # a millimetre pose is still named as such
+    assert_one_error_line(code, err, "mm.yaml", "looks like millimetres")  # a millimetre pose is still named as such
 
 
 def _csv(path, poses: dict, bom: bool):
@@ -133,17 +133,17 @@ def test_a_csv_with_a_byte_order_mark_is_read(robot_poses, sample_camera, tmp_pa
     first = next(iter(robot_poses.values()))
     same = _csv(tmp_path / "same.csv", {name: first for name in robot_poses}, bom=True)
     code, _, err = handeye(same, sample_camera, tmp_path, capsys)
-    line = one_error_line(code, err, "same.csv", "robot poses are identical")
+    line = assert_one_error_line(code, err, "same.csv", "robot poses are identical")
     assert "header" not in line
 
 
 def test_a_folder_where_a_file_belongs_is_a_directory(tmp_path, capsys):
     code, _, err = run("calib", ["handeye", "--poses", HANDEYE, "--camera-poses", POSES, "--out",
                                  tmp_path / "h.yaml"], capsys)
-    line = one_error_line(code, err, str(HANDEYE), "pose file is a directory, not a file")
+    line = assert_one_error_line(code, err, str(HANDEYE), "pose file is a directory, not a file")
     assert "not found" not in line
     code, _, err = run("calib", ["export", "--intrinsics", tmp_path, "--format", "opencv"], capsys)
-    one_error_line(code, err, "camera file is a directory")
+    assert_one_error_line(code, err, "camera file is a directory")
 
 
 def test_the_size_limit_is_32_mib_in_the_message_and_the_docs(tmp_path, capsys):
@@ -152,7 +152,7 @@ def test_the_size_limit_is_32_mib_in_the_message_and_the_docs(tmp_path, capsys):
         stream.truncate(40 * 2**20)
     code, _, err = run("calib", ["handeye", "--poses", big, "--camera-poses", POSES, "--out", tmp_path / "h.yaml"],
                        capsys)
-    one_error_line(code, err, "40.0 MiB, above the 32 MiB limit")
+    assert_one_error_line(code, err, "40.0 MiB, above the 32 MiB limit")
     for doc in ("docs/bad-input.md", "README.md"):
         text = (REPO / doc).read_text()
         assert "32 MiB" in text and "32 MB" not in text and "34 MB" not in text, doc
@@ -187,7 +187,7 @@ def layout(tmp_path, source) -> Path:
 ])
 def test_rack_errors_are_one_clean_line(source, fragments, tmp_path, capsys):
     code, _, err = pick(tmp_path, capsys, "--layout", layout(tmp_path, source))
-    line = one_error_line(code, err, "layout.yaml", *fragments)
+    line = assert_one_error_line(code, err, "layout.yaml", *fragments)
     assert not re.search(r"KeyError|ValueError|TypeError|inhomogeneous|\(\w+Error", line), line
 
 
@@ -200,7 +200,7 @@ def test_rack_errors_are_one_clean_line(source, fragments, tmp_path, capsys):
 def test_pick_argument_errors_come_before_connecting(extra, fragments, tmp_path, capsys):
     extra = [str(layout(tmp_path, RACK)) if arg == "@ok" else arg for arg in extra]
     code, stdout, err = pick(tmp_path, capsys, *extra)
-    one_error_line(code, err, *fragments)  # exit 2: not the gate's or the cell's exit 1
+    assert_one_error_line(code, err, *fragments)  # exit 2: not the gate's or the cell's exit 1
     assert "not reachable" not in stdout + err and not stdout
 
 
@@ -208,7 +208,7 @@ def test_drift_with_an_unknown_camera_is_an_argument_error(sample_camera, tmp_pa
     code, stdout, err = run("calib", ["drift", "--intrinsics", sample_camera, "--handeye", tmp_path / "h.yaml",
                                       "--live", "--robot-host", NOWHERE, "--check-poses", POSES, "--camera",
                                       "webcam:0", "--timeout", "1"], capsys)
-    one_error_line(code, err, "webcam:0")
+    assert_one_error_line(code, err, "webcam:0")
     assert "capturing" not in stdout
 
 
@@ -221,7 +221,7 @@ def test_plan_in_degrees_or_millimetres_is_an_argument_error(option, value, hint
     argv = {"--from-q": "-1.57,-1.57,1.57,-1.57,-1.57,0", "--to-pose": "0.45,0.25,0.23,3.1416,0,0"}
     argv[option] = value
     code, stdout, err = run("grasp", ["plan", *(f"{k}={v}" for k, v in argv.items())], capsys)
-    one_error_line(code, err, option, hint)
+    assert_one_error_line(code, err, option, hint)
     assert not stdout
 
 
@@ -247,7 +247,7 @@ def _kalibr_shift_px(camera_path, kalibr_path) -> float:
 def test_kalibr_export_states_the_error_of_dropping_k3(sample_camera, tmp_path, capsys):
     out = tmp_path / "kalibr.yaml"
     code, _, err = run("calib", ["export", "--intrinsics", sample_camera, "--format", "kalibr", "--out", out], capsys)
-    line = one_error_line(code, err, "radtan", "dropping k3", "above 0.1 px", "--force", "--fix-k3")
+    line = assert_one_error_line(code, err, "radtan", "dropping k3", "above 0.1 px", "--force", "--fix-k3")
     refused_px = float(re.search(r"up to ([0-9.]+) px", line).group(1))
     assert not out.exists()
     code, stdout, err = run("calib", ["export", "--intrinsics", sample_camera, "--format", "kalibr", "--out", out,
