@@ -139,6 +139,15 @@ def bench_real(name, robot, cams, reference, args):
               f" ({len(deviations)} resamples, {degenerate} degenerate left out)")
 
 
+def _noisy_draw(stations, rng, camera, pixel_sigma, robot_m, robot_rad):
+    """One noise draw of the cell's stations: (detected views, flange poses A, board poses C by PnP, Tsai's X)."""
+    observed, recorded = simulated_detections(stations, rng, pixel_sigma, robot_sigma_m=robot_m,
+                                              robot_sigma_rad=robot_rad)
+    A = [recorded[v.name] for v in observed]
+    C = [estimate_board_pose(v, camera).T_cam_board for v in observed]
+    return observed, A, C, compare_methods(A, C)["TSAI"]["X"]
+
+
 def bench_cell(name, args):
     views, pixel_sigma, robot_m, robot_rad = CELLS[name]
     rng = np.random.default_rng(args.seed)
@@ -148,11 +157,7 @@ def bench_cell(name, args):
     errors, sigmas, loo = [], [], None
     start = time.perf_counter()
     for draw in range(args.draws):
-        observed, recorded = simulated_detections(stations, rng, pixel_sigma, robot_sigma_m=robot_m,
-                                                  robot_sigma_rad=robot_rad)
-        A = [recorded[v.name] for v in observed]
-        C = [estimate_board_pose(v, camera).T_cam_board for v in observed]
-        X0 = compare_methods(A, C)["TSAI"]["X"]
+        observed, A, C, X0 = _noisy_draw(stations, rng, camera, pixel_sigma, robot_m, robot_rad)
         result = refine_chain(observed, A, X0, board_from_x(A, X0, C), camera)
         errors.append(x_deviation(result.X, T_EE_CAM_TRUE))
         sigmas.append(np.concatenate([result.sigma_rotation_rad, result.sigma_translation_m]))
@@ -180,11 +185,7 @@ def bench_pose_cell(name, args):
     errors, sigmas, loo = [], [], None
     start = time.perf_counter()
     for _ in range(args.draws):
-        observed, recorded = simulated_detections(stations, rng, pixel_sigma, robot_sigma_m=robot_m,
-                                                  robot_sigma_rad=robot_rad)
-        A = [recorded[v.name] for v in observed]
-        C = [estimate_board_pose(v, camera).T_cam_board for v in observed]
-        X0 = compare_methods(A, C)["TSAI"]["X"]
+        _, A, C, X0 = _noisy_draw(stations, rng, camera, pixel_sigma, robot_m, robot_rad)
         result = refine_chain_from_poses(A, C, X0, board_from_x(A, X0, C))
         errors.append(x_deviation(result.X, T_EE_CAM_TRUE))
         sigmas.append(np.concatenate([result.sigma_rotation_rad, result.sigma_translation_m]))
