@@ -73,8 +73,10 @@ def require_verified(camera_path, handeye_path, record_path=None, max_age_s=DEFA
     camera_path's intrinsics)."""
     record_path = Path(record_path) if record_path else default_record_path(handeye_path)
     record = read_record(record_path)
+    handeye = None
     if Path(handeye_path).is_file() and Path(camera_path).is_file():  # the chain's own camera file
-        camera_path = read_handeye_file(handeye_path).camera_file(camera_path)
+        handeye = read_handeye_file(handeye_path)
+        camera_path = handeye.camera_file(camera_path)
     if record["verdict"] != "pass":
         raise GateRefused("failed", f"{record_path}: the last verification failed: {record.get('diagnosis', '')}")
     for role, path in (("intrinsics", camera_path), ("handeye", handeye_path)):
@@ -90,5 +92,4 @@ def require_verified(camera_path, handeye_path, record_path=None, max_age_s=DEFA
         age_h = (now - verified_at).total_seconds() / 3600
         raise GateRefused("expired", f"{record_path}: the verification is {age_h:.1f} h old, older than the shift "
                                      f"({max_age_s / 3600:g} h); run calib drift")
-    return VerifiedChain(read_camera_file(camera_path), read_handeye_file(handeye_path), record, verified_at,
-                         expires_at)
+    return VerifiedChain(read_camera_file(camera_path), handeye, record, verified_at, expires_at)
